@@ -1,0 +1,1 @@
+"""Gymnasium environments: the kitchen (Kitchen-v0, KitchenLowLevel-v0) and the seed's grid worlds."""
