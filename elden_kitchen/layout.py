@@ -38,10 +38,10 @@ class LayoutParams:
     max_tries: rejection-sampling budget per layout
     """
 
-    x_range: tuple[float, float] = (0.30, 0.68)
+    x_range: tuple[float, float] = (0.32, 0.68)
     y_range: tuple[float, float] = (-0.42, 0.42)
-    reach: float = 0.70
-    min_reach: float = 0.30
+    reach: float = 0.72
+    min_reach: float = 0.38
     clearance: float = 0.02
     max_tries: int = 2000
 

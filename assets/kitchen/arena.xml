@@ -3,8 +3,8 @@
 <mujoco model="kitchen">
   <compiler angle="radian" autolimits="true"/>
   <!-- timestep and solver: see README.md ("Physics settings"). -->
-  <option timestep="0.004" integrator="implicitfast" cone="elliptic" impratio="10" iterations="50"
-          ls_iterations="20">
+  <option timestep="0.004" integrator="implicitfast" cone="elliptic" impratio="10" iterations="100"
+          ls_iterations="50">
     <flag multiccd="enable"/>
   </option>
   <visual>
