@@ -29,7 +29,13 @@
       <geom name="counter_cabinet" type="box" size="0.53 0.68 0.43" pos="0.35 0 0.43" material="cabinet_mat"/>
       <site name="arm_mount" pos="0 0 0.9" size="0.01" group="4"/>
     </body>
-    <camera name="overview" pos="1.45 -0.95 1.75" xyaxes="0.55 0.835 0 -0.42 0.28 0.865" fovy="50"/>
-    <camera name="front" pos="1.55 0 1.45" xyaxes="0 1 0 -0.45 0 0.9" fovy="50"/>
+    <camera name="overview" pos="1.25 -0.85 1.7" xyaxes="0.715 0.699 0 -0.362 0.371 0.855" fovy="45"/>
+    <camera name="front" pos="1.4 0 1.5" xyaxes="0 1 0 -0.501 0 0.865" fovy="50"/>
   </worldbody>
+  <equality>
+    <!-- Melted butter: switched on at run time by elden_kitchen/sim.py, which sets its relative pose, so the
+         puddle stays where it melted, in the pot. Inactive until then. The bodies are the attached objects'
+         inner bodies (fixed to their free frames), resolved when the scene is composed. -->
+    <weld name="butter_melted" body1="butter/butter" body2="pot/pot" active="false"/>
+  </equality>
 </mujoco>

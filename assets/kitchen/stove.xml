@@ -9,7 +9,7 @@
       <geom name="burner" type="cylinder" size="0.09 0.005" pos="0 0 0.045" rgba="0.22 0.22 0.22 1"
             friction="0.7 0.005 0.0001" material="burner_mat"/>
       <site name="burner_center" pos="0 0 0.05" size="0.005" group="4"/>
-      <camera name="stove_close" pos="0.42 -0.3 0.36" xyaxes="0.58 0.815 0 -0.46 0.33 0.82" fovy="45"/>
+      <camera name="stove_close" pos="0.3 -0.25 0.3" xyaxes="0.64 0.768 0 -0.426 0.355 0.832" fovy="45"/>
     </body>
   </worldbody>
   <asset>
