@@ -13,8 +13,8 @@ import os
 # Headless rendering: must be chosen before mujoco is first imported anywhere.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from .errors import EldenKitchenError  # noqa: E402
-from .registration import register_envs  # noqa: E402
+from .errors import EldenKitchenError
+from .registration import register_envs
 
 __version__ = "0.1.0"
 __all__ = ["EldenKitchenError", "__version__"]

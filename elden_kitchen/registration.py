@@ -5,6 +5,11 @@ from __future__ import annotations
 # id -> (entry point, max_episode_steps or None, kwargs)
 ENVS: dict[str, tuple[str, int | None, dict]] = {}
 
+# The seed's grid worlds (episode lengths from ELDEN Table 2; Minecraft's is ours, see its docstring).
+ENVS["elden_kitchen/Thawing-v0"] = ("elden_kitchen.envs.gridworlds.thawing:ThawingEnv", 20, {})
+ENVS["elden_kitchen/CarWash-v0"] = ("elden_kitchen.envs.gridworlds.carwash:CarWashEnv", 100, {})
+ENVS["elden_kitchen/Minecraft2D-v0"] = ("elden_kitchen.envs.gridworlds.minecraft:Minecraft2DEnv", 100, {})
+
 
 def register_envs() -> None:
     import gymnasium as gym
