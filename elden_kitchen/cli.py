@@ -21,6 +21,7 @@ from .errors import EldenKitchenError
 # name -> (module, one-line description). Each module defines `Config` and `run(config) -> int`.
 COMMANDS: dict[str, tuple[str, str]] = {
     "render": ("elden_kitchen.commands.render", "render a randomized scene to PNG and print its summary"),
+    "replay": ("elden_kitchen.commands.replay", "open a .rrd recording in the rerun viewer, or summarize it"),
 }
 
 
@@ -52,14 +53,25 @@ def add_dataclass_arguments(parser: argparse.ArgumentParser, cls: type) -> None:
         if typing.get_origin(hints[f.name]) is typing.Literal:
             choices = list(typing.get_args(hints[f.name]))
         if f.metadata.get("positional"):
-            parser.add_argument(f.name, type=tp, help=help_, nargs="?" if default is not None else None,
-                                default=default)
+            parser.add_argument(
+                f.name, type=tp, help=help_, nargs="?" if default is not None else None, default=default
+            )
         elif tp is bool:
-            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=default,
-                                help=f"{help_} (default: {default})")
+            parser.add_argument(
+                flag,
+                action=argparse.BooleanOptionalAction,
+                default=default,
+                help=f"{help_} (default: {default})",
+            )
         else:
-            parser.add_argument(flag, type=tp, default=default, choices=choices,
-                                nargs="+" if is_list else None, help=f"{help_} (default: {default})")
+            parser.add_argument(
+                flag,
+                type=tp,
+                default=default,
+                choices=choices,
+                nargs="+" if is_list else None,
+                help=f"{help_} (default: {default})",
+            )
 
 
 def config_from_args(cls: type, ns: argparse.Namespace):
