@@ -36,9 +36,12 @@ def test_agent_spec_protocol_is_torch_free():
 
 def test_no_mjtenum_comparisons_against_numpy_ints():
     """mujoco >= 3.12: `model.jnt_type[i] == mjtJoint.X` is silently False; compare int() values."""
+    import re
+
+    compare = re.compile(r"(?<!int\()\b\w+\.\w+_type\[[^\]]*\]\s*(==|!=|\bin\b|\bnot in\b)")
     bad = []
     for p in list((ROOT / "elden_kitchen").rglob("*.py")) + list((ROOT / "skills").rglob("*.py")):
         for i, line in enumerate(p.read_text().splitlines(), 1):
-            if ("_type[" in line and "mjt" in line and "int(" not in line) or ".qM" in line:
+            if compare.search(line) or re.search(r"\.qM\b", line):
                 bad.append(f"{p.relative_to(ROOT)}:{i}: {line.strip()}")
     assert bad == []

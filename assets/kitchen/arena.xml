@@ -36,6 +36,7 @@
     <!-- Melted butter: switched on at run time by elden_kitchen/sim.py, which sets its relative pose, so the
          puddle stays where it melted, in the pot. Inactive until then. The bodies are the attached objects'
          inner bodies (fixed to their free frames), resolved when the scene is composed. -->
-    <weld name="butter_melted" body1="butter/butter" body2="pot/pot" active="false"/>
+    <weld name="butter_melted" body1="butter/butter" body2="pot/pot" active="false" solref="0.008 1"
+          solimp="0.95 0.99 0.001"/>
   </equality>
 </mujoco>

@@ -1,0 +1,577 @@
+"""The physics side of the kitchen: one object that owns a simulation, its facts and its cooking state.
+
+`KitchenSim` steps MuJoCo and, after every physics step (or every `fact_substeps` steps), measures the
+`Facts` from the contacts and geometry *of the state just reached* and advances the cooking state machine
+(`cooking.transition`) by the elapsed simulated time. Each physics step is run as `mj_step2` (integrate
+from the current state) then `mj_step1` (kinematics and collisions at the new state), which is bit for bit
+`mj_step`, so after `step()` the positions, contacts, facts, cooking state and predicates all describe the
+same instant: nothing is a step late.
+
+Facts (all measured in the current `MjData`):
+
+- switch past its on / off angle: from the hinge angle (`Facts.from_switch_angle`);
+- pot on the burner: the pot's bottom touches the burner geom, the pot is upright (tilt at most
+  `POT_MAX_TILT`) and its centre is over the burner disc;
+- butter / meatball in the pot: the object's centre lies inside the pot's wall cylinder and within its
+  height band (floor top to rim), in the pot frame, touching the bottom or not; melted butter, welded to
+  the pot, is in it.
+
+When the butter has melted it stays where it melted: its geom becomes a thin puddle on the pot's floor
+under the butter's centre (model `geom_type/size/pos/quat/rbound/sameframe` of that geom), stops colliding
+(`geom_contype/conaffinity` 0), so it no longer blocks the meatball, and the inactive weld equality
+`butter_melted` (assets/kitchen/arena.xml) is switched on with the current relative pose, so it follows
+the pot. The body itself is not moved. `reset` undoes every such run-time model edit; `get_state` /
+`set_state` capture them. The visible state (burner glow, butter fade, meatball colour, `appearance.py`)
+is written into the model (`geom_rgba`, the burner material's `mat_rgba/mat_emission`) at the end of each
+`step` call, and only for the parts whose colour changed.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from .appearance import burner_emission, burner_rgba, butter_rgba, meatball_rgba
+from .cooking import CookingParams, Facts, KitchenState, initial_state, transition
+from .errors import ConfigError, InvalidNameError, PhysicsError
+from .layout import Layout, LayoutParams, apply_layout, sample_layout
+from .scene import Scene, build_scene, resolve
+from .task import Predicates, evaluate
+
+POT_MAX_TILT = 0.26
+"""Largest tilt of the pot's axis from the vertical at which it counts as resting on the burner [rad] (15 deg)."""
+SETTLE_TIME = 0.2
+"""Simulated time the objects settle for at reset (they are placed 0.1 mm above the counter) [s]."""
+PUDDLE_RADIUS = 0.032
+"""Radius of the melted-butter puddle [m]."""
+PUDDLE_HALF_HEIGHT = 0.002
+"""Half thickness of the melted-butter puddle [m]."""
+WELD_NAME = "butter_melted"
+"""The inactive weld equality (butter -> pot) that holds the melted butter in the pot."""
+
+# Run-time model edits that a snapshot captures and `reset` undoes: the layout moves fixtures
+# (`body_pos`), the melt reshapes the butter geom and sets the weld's pose, the appearance recolours.
+MODEL_FIELDS: tuple[str, ...] = (
+    "body_pos",
+    "geom_type",
+    "geom_size",
+    "geom_pos",
+    "geom_quat",
+    "geom_rbound",
+    "geom_sameframe",
+    "geom_contype",
+    "geom_conaffinity",
+    "geom_rgba",
+    "mat_rgba",
+    "mat_emission",
+    "eq_data",
+)
+_STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
+_BAD_WARNINGS = {
+    int(mujoco.mjtWarning.mjWARN_BADQPOS): "bad qpos (NaN or huge)",
+    int(mujoco.mjtWarning.mjWARN_BADQVEL): "bad qvel (NaN or huge)",
+    int(mujoco.mjtWarning.mjWARN_BADQACC): "bad qacc (NaN or huge)",
+    int(mujoco.mjtWarning.mjWARN_BADCTRL): "bad ctrl (NaN or huge)",
+}
+_OBJECTS = ("pot", "butter", "meatball")
+# Colours show progress in this many levels: finer than 8-bit colour, and a colour is rewritten only
+# when its level changes, which spares the per-call cost while the heat creeps toward 1. Progress 1 (and
+# 0) is exact.
+_COLOUR_LEVELS = 512
+
+
+def _colour_key(state: KitchenState) -> tuple[int, int, int, int]:
+    return (
+        int(state.heat * _COLOUR_LEVELS),
+        int(state.butter_melt * _COLOUR_LEVELS),
+        int(state.meatball_cook * _COLOUR_LEVELS),
+        int(state.meatball_status),
+    )
+
+
+def _facts_table() -> dict[int, Facts]:
+    """Every valid Facts by its 5-bit code, built once: measuring must not allocate per step."""
+    table = {}
+    for code in range(32):
+        bits = [bool(code >> i & 1) for i in range(5)]
+        if not (bits[0] and bits[1]):
+            table[code] = Facts(*bits)
+    return table
+
+
+_FACTS = _facts_table()
+
+
+def _in_pot(q: list[float], p: list[float], rot: list[float], r_in2: float, z_lo: float, z_hi: float) -> bool:
+    """Whether point `q` lies inside the pot (at `p`, row-major rotation `rot`): walls and height band."""
+    dx, dy, dz = q[0] - p[0], q[1] - p[1], q[2] - p[2]
+    x = rot[0] * dx + rot[3] * dy + rot[6] * dz  # rot.T @ (q - p): scalar maths beats NumPy at this size
+    y = rot[1] * dx + rot[4] * dy + rot[7] * dz
+    z = rot[2] * dx + rot[5] * dy + rot[8] * dz
+    return x * x + y * y < r_in2 and z_lo <= z <= z_hi
+
+
+@dataclass(frozen=True)
+class PotGeometry:
+    """The pot's inside and the burner, read once from the model; lengths in the pot frame [m].
+
+    inner_radius: radius of the cylinder inside the walls
+    floor_z: height of the top of the pot's bottom above the pot frame's origin
+    rim_z: height of the top of the walls above the pot frame's origin
+    burner_radius: radius of the burner disc
+    min_up: cosine of `POT_MAX_TILT`: the smallest z component of the pot's axis that counts as upright
+    """
+
+    inner_radius: float
+    floor_z: float
+    rim_z: float
+    burner_radius: float
+    min_up: float
+
+    @classmethod
+    def from_model(cls, model: mujoco.MjModel, scene: Scene) -> PotGeometry:
+        ids = scene.ids
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        p, rot = data.xpos[ids.pot_body], data.xmat[ids.pot_body].reshape(3, 3)
+
+        def local(g: int) -> tuple[np.ndarray, np.ndarray]:  # geom centre (3,), axes (3, 3) in the pot frame
+            return rot.T @ (data.geom_xpos[g] - p), rot.T @ data.geom_xmat[g].reshape(3, 3)
+
+        inner, rim = math.inf, -math.inf
+        for g in ids.pot_wall_geoms:
+            c, axes = local(g)
+            size = model.geom_size[g]
+            radial = np.array([c[0], c[1], 0.0]) / math.hypot(c[0], c[1])
+            # Box support function: the wall's half extent along the radial direction and along z.
+            inner = min(inner, math.hypot(c[0], c[1]) - float(np.abs(radial @ axes) @ size))
+            rim = max(rim, c[2] + float(np.abs(axes[2]) @ size))
+        c, _ = local(ids.pot_bottom_geom)
+        floor = c[2] + float(model.geom_size[ids.pot_bottom_geom][1])  # cylinder: (radius, half height)
+        return cls(
+            inner_radius=float(inner),
+            floor_z=float(floor),
+            rim_z=float(rim),
+            burner_radius=float(model.geom_size[ids.burner_geom][0]),
+            min_up=math.cos(POT_MAX_TILT),
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class SimState:
+    """A full snapshot of a `KitchenSim`, restored exactly by `KitchenSim.set_state`.
+
+    physics: MuJoCo's integration state (`mj_getState`, `mjSTATE_INTEGRATION`: time, qpos, qvel, act,
+        warm start, ctrl, applied forces, equality activity, mocap, userdata)
+    model_fields: copies of the run-time-edited model arrays (`MODEL_FIELDS`): the layout, the butter
+        geom's shape and collision flags, the weld's pose, the colours
+    cooking, facts, layout: the cooking state, the facts measured at this instant, the episode's layout
+    Arrays are read-only; two snapshots compare equal when every array and value is identical.
+    """
+
+    physics: np.ndarray
+    model_fields: Mapping[str, np.ndarray]
+    cooking: KitchenState
+    facts: Facts
+    layout: Layout
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, SimState):
+            return NotImplemented
+        return (
+            np.array_equal(self.physics, other.physics)
+            and self.model_fields.keys() == other.model_fields.keys()
+            and all(np.array_equal(v, other.model_fields[k]) for k, v in self.model_fields.items())
+            and (self.cooking, self.facts, self.layout) == (other.cooking, other.facts, other.layout)
+        )
+
+    __hash__ = None  # type: ignore[assignment]
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, copy=True)
+    a.setflags(write=False)
+    return a
+
+
+def _quat_conj_mul(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
+    """q1^-1 * q2 (wxyz): the rotation of frame 2 in frame 1."""
+    inv, out = np.empty(4), np.empty(4)
+    mujoco.mju_negQuat(inv, q1)
+    mujoco.mju_mulQuat(out, inv, q2)
+    return out
+
+
+@dataclass
+class _Views:
+    """Persistent NumPy views into one MjData (they stay valid for its lifetime)."""
+
+    data: mujoco.MjData
+    qpos: np.ndarray = field(init=False)
+    xpos: np.ndarray = field(init=False)
+    xmat: np.ndarray = field(init=False)
+    site_xpos: np.ndarray = field(init=False)
+    eq_active: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        d = self.data
+        self.qpos, self.xpos, self.xmat = d.qpos, d.xpos, d.xmat
+        self.site_xpos, self.eq_active = d.site_xpos, d.eq_active
+
+
+class KitchenSim:
+    """A simulation of the kitchen: MuJoCo physics, the measured facts and the cooking state.
+
+    Args:
+        scene: the composed kitchen; its model is copied, so this sim owns `model` and may edit it at
+            run time (layout, melted butter, colours). Default: `build_scene()`.
+        cooking: timings and thresholds of the cooking state machines (default `CookingParams()`).
+        layout_params: where `reset(seed)` may place things (default `LayoutParams()`).
+        fact_substeps: measure the facts and advance the cooking state every this many physics steps
+            (and at the end of every `step` call) [1]; 1 (the default) measures after every step.
+
+    Attributes (current, after the last physics step): `state` (KitchenState), `facts` (Facts),
+    `predicates` (Predicates), `layout` (Layout); `scene`, `model`, `data`, `ids`, `cooking`,
+    `geometry` (PotGeometry). Call `reset` before stepping.
+
+    After writing `data.qpos` / `data.qvel` directly (test setups), call `forward()`.
+    """
+
+    def __init__(
+        self,
+        scene: Scene | None = None,
+        cooking: CookingParams | None = None,
+        layout_params: LayoutParams | None = None,
+        fact_substeps: int = 1,
+    ):
+        if (
+            isinstance(fact_substeps, bool)
+            or not isinstance(fact_substeps, int | np.integer)
+            or fact_substeps < 1
+        ):
+            raise ConfigError(
+                f"fact_substeps must be a whole number of physics steps >= 1, got {fact_substeps!r}; "
+                "1 measures the facts after every physics step"
+            )
+        if scene is None:
+            scene = build_scene()
+        else:
+            scene = Scene(model=copy.copy(scene.model), ids=scene.ids, xml=scene.xml)
+        self.scene = scene
+        self.model: mujoco.MjModel = scene.model
+        self.ids = scene.ids
+        self.data = mujoco.MjData(self.model)
+        self.cooking = cooking if cooking is not None else CookingParams()
+        self.layout_params = layout_params if layout_params is not None else LayoutParams()
+        self.fact_substeps = int(fact_substeps)
+        self.geometry = PotGeometry.from_model(self.model, scene)
+
+        m, ids = self.model, self.ids
+        self._weld = resolve(m, "equality", WELD_NAME)
+        self._weld_butter = int(m.eq_obj1id[self._weld])
+        self._weld_pot = int(m.eq_obj2id[self._weld])
+        if self._weld_butter != int(m.geom_bodyid[ids.butter_geom]):
+            raise ConfigError(
+                f"equality {WELD_NAME!r} must weld the butter geom's body (body1) to the pot (body2); "
+                "check assets/kitchen/arena.xml"
+            )
+        self._burner_mat = int(m.geom_matid[ids.burner_geom])
+        self._pristine = {k: np.array(getattr(m, k), copy=True) for k in MODEL_FIELDS}
+        self._dt = float(m.opt.timestep)
+        self._settle_steps = round(SETTLE_TIME / self._dt)
+        self._views = _Views(self.data)
+        self._warnings = [self.data.warning[i] for i in _BAD_WARNINGS]  # live views
+        self._rng = np.random.default_rng()
+        self._pending = 0
+        self._shown: tuple[int, ...] | None = None
+        self._bodies = {"pot": ids.pot_body, "butter": ids.butter_body, "meatball": ids.meatball_body}
+        self._qadr = {"pot": ids.pot_qpos, "butter": ids.butter_qpos, "meatball": ids.meatball_qpos}
+        self._dadr = {"pot": ids.pot_dof, "butter": ids.butter_dof, "meatball": ids.meatball_dof}
+        self._contact_pairs = ([ids.pot_bottom_geom, ids.burner_geom], [ids.burner_geom, ids.pot_bottom_geom])
+        bodies = (ids.pot_body, ids.butter_body, ids.meatball_body)
+        self._obj_slice = slice(min(bodies), max(bodies) + 1)
+        self._obj_rows = tuple(b - min(bodies) for b in bodies)
+        self._site_rows = (ids.pot_center_site, ids.burner_site)
+        g, c = self.geometry, self.cooking
+        self._consts = (
+            ids.switch_qpos,
+            ids.pot_body,
+            self._weld,
+            c.switch_on_angle,
+            c.switch_off_angle,
+            g.min_up,
+            g.burner_radius**2,
+            g.inner_radius**2,
+            g.floor_z,
+            g.rim_z,
+        )
+
+        self.state: KitchenState = initial_state()
+        self.facts: Facts = Facts()
+        self.predicates: Predicates = evaluate(self.state, self.facts)
+        self.layout: Layout | None = None
+
+    # ------------------------------------------------------------------ episode control
+    def reset(self, seed: int | None = None, layout: Layout | None = None) -> None:
+        """Start an episode: undo run-time model edits, apply the layout, settle briefly, cooking initial.
+
+        `layout` wins over `seed`; `seed` gives `sample_layout(seed)` and seeds the draws of later
+        `reset()` calls without one; with neither, a layout seed is drawn. Simulated time restarts at 0
+        after the settling.
+        """
+        if layout is None:
+            if seed is not None:
+                self._rng = np.random.default_rng(seed)
+            else:
+                seed = int(self._rng.integers(2**31))
+            layout = sample_layout(int(seed), self.layout_params)
+        m, d = self.model, self.data
+        for k, v in self._pristine.items():
+            getattr(m, k)[...] = v
+        apply_layout(m, d, self.ids, layout)  # mj_resetData (weld inactive) and mj_forward
+        for _ in range(self._settle_steps):
+            mujoco.mj_step2(m, d)
+            mujoco.mj_step1(m, d)
+        d.time = 0.0
+        self.layout = layout
+        self.state = initial_state()
+        self._pending = 0
+        self._shown = None
+        self.forward()
+
+    def step(self, n: int = 1) -> None:
+        """Advance `n` physics steps (`model.opt.timestep` each [s]).
+
+        After each step (or every `fact_substeps`, and always at the end of the call) the facts are
+        measured at the state just reached and the cooking state advances by the elapsed time; melting
+        turns the butter into a puddle at the step it completes. Raises PhysicsError if MuJoCo reported
+        a diverging simulation.
+        """
+        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 0:
+            raise ConfigError(f"n must be a whole number of physics steps >= 0, got {n!r}")
+        if self.layout is None:
+            raise ConfigError("call reset() before step()")
+        m, d, k = self.model, self.data, self.fact_substeps
+        step1, step2 = mujoco.mj_step1, mujoco.mj_step2
+        for _ in range(int(n)):
+            step2(m, d)  # integrate from the state step1 prepared
+            step1(m, d)  # kinematics, collisions and constraints at the new state
+            self._pending += 1
+            if self._pending >= k:
+                self._advance()
+        if self._pending:
+            self._advance()
+        self._check_warnings()
+        self._show(self.state)
+        self.predicates = evaluate(self.state, self.facts)
+
+    def forward(self) -> None:
+        """Recompute everything at the current qpos/qvel (after direct writes): kinematics, contacts, facts.
+
+        The cooking state takes a zero-time transition, so the switch latch follows a written hinge angle
+        at once; no time passes, so nothing heats, melts or cooks.
+        """
+        mujoco.mj_forward(self.model, self.data)
+        self.facts = self.measure_facts()
+        self.state = transition(self.state, self.facts, 0.0, self.cooking)
+        self._show(self.state)
+        self.predicates = evaluate(self.state, self.facts)
+
+    # ------------------------------------------------------------------ measurement
+    def measure_facts(self, data: mujoco.MjData | None = None) -> Facts:
+        """The facts at the current state of `data` (default this sim's), from its last kinematics and
+        collision pass (kept current by `step`, `forward`, `reset`): no lag."""
+        v = self._views if data is None or data is self.data else _Views(data)
+        sw, pot, weld, on_angle, off_angle, min_up, burner_r2, r_in2, z_lo, z_hi = self._consts
+        angle = float(v.qpos[sw])
+        rows = v.xpos[self._obj_slice].tolist()  # a basic slice: cheaper than picking rows
+        p, b, mb = rows[self._obj_rows[0]], rows[self._obj_rows[1]], rows[self._obj_rows[2]]
+        rot = v.xmat[pot].tolist()  # row-major 3x3
+
+        on_burner = False
+        if rot[8] >= min_up:  # upright
+            c, s = v.site_xpos[self._site_rows[0]].tolist(), v.site_xpos[self._site_rows[1]].tolist()
+            if (c[0] - s[0]) ** 2 + (c[1] - s[1]) ** 2 <= burner_r2:
+                contacts = v.data.contact.geom.tolist()
+                pair, rev = self._contact_pairs
+                on_burner = pair in contacts or rev in contacts
+
+        butter = bool(v.eq_active[weld]) or _in_pot(b, p, rot, r_in2, z_lo, z_hi)
+        meatball = _in_pot(mb, p, rot, r_in2, z_lo, z_hi)
+        code = (angle >= on_angle) | (angle <= off_angle) << 1 | on_burner << 2 | butter << 3 | meatball << 4
+        return _FACTS[code]
+
+    def object_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """World pose of "pot", "butter" or "meatball": position (3,) [m], quaternion wxyz (4,) (copies)."""
+        b = self._body(name)
+        return self.data.xpos[b].copy(), self.data.xquat[b].copy()
+
+    @property
+    def time(self) -> float:
+        """Simulated time since the end of the reset's settling [s]."""
+        return float(self.data.time)
+
+    @property
+    def butter_welded(self) -> bool:
+        """The melted butter is a puddle welded to the pot."""
+        return bool(self.data.eq_active[self._weld])
+
+    # ------------------------------------------------------------------ setup helpers (tests, scripted setups)
+    def set_object_pose(
+        self, name: str, pos: Sequence[float], quat: Sequence[float] = (1.0, 0.0, 0.0, 0.0)
+    ) -> None:
+        """Place a free object ("pot", "butter", "meatball") at rest: position [m], quaternion wxyz.
+
+        A kinematic write for setting up a situation (tests, counterfactuals), never a skill's tool.
+        """
+        self._body(name)
+        p = np.asarray(pos, dtype=float)
+        q = np.asarray(quat, dtype=float)
+        if p.shape != (3,) or q.shape != (4,) or not (np.isfinite(p).all() and np.isfinite(q).all()):
+            raise ConfigError(f"pos must be 3 finite numbers and quat 4 (wxyz), got {pos!r}, {quat!r}")
+        if np.linalg.norm(q) < 1e-9:
+            raise ConfigError(f"quat must be a non-zero quaternion (wxyz), got {quat!r}")
+        a, dof = self._qadr[name], self._dadr[name]
+        self.data.qpos[a : a + 3] = p
+        self.data.qpos[a + 3 : a + 7] = q / np.linalg.norm(q)
+        self.data.qvel[dof : dof + 6] = 0.0
+        self.forward()
+
+    # ------------------------------------------------------------------ snapshots
+    def get_state(self) -> SimState:
+        """A full snapshot: physics, run-time model edits, cooking state, facts and layout."""
+        if self.layout is None:
+            raise ConfigError("call reset() before get_state()")
+        m, d = self.model, self.data
+        phys = np.empty(mujoco.mj_stateSize(m, _STATE_SPEC))
+        mujoco.mj_getState(m, d, phys, _STATE_SPEC)
+        return SimState(
+            physics=_frozen(phys),
+            model_fields={k: _frozen(getattr(m, k)) for k in MODEL_FIELDS},
+            cooking=self.state,
+            facts=self.facts,
+            layout=self.layout,
+        )
+
+    def set_state(self, snapshot: SimState) -> None:
+        """Restore a snapshot exactly: stepping on from here repeats the original trajectory bit for bit."""
+        m, d = self.model, self.data
+        size = mujoco.mj_stateSize(m, _STATE_SPEC)
+        if snapshot.physics.shape != (size,) or snapshot.model_fields.keys() != set(MODEL_FIELDS):
+            raise ConfigError(
+                f"snapshot does not fit this model (physics state of {snapshot.physics.shape}, expected "
+                f"({size},)); take it with get_state() of a KitchenSim built on the same scene"
+            )
+        for k, v in snapshot.model_fields.items():
+            getattr(m, k)[...] = v
+        mujoco.mj_setState(m, d, snapshot.physics, _STATE_SPEC)
+        mujoco.mj_forward(m, d)
+        self.layout = snapshot.layout
+        self.state = snapshot.cooking
+        self.facts = snapshot.facts
+        self._pending = 0
+        self._shown = _colour_key(snapshot.cooking)  # the colours came with model_fields
+        self.predicates = evaluate(self.state, self.facts)
+
+    # ------------------------------------------------------------------ internals
+    def _body(self, name: str) -> int:
+        if name not in self._bodies:
+            raise InvalidNameError("object", name, _OBJECTS)
+        return self._bodies[name]
+
+    def _advance(self) -> None:
+        dt = self._pending * self._dt
+        self._pending = 0
+        facts = self.measure_facts()
+        self.facts = facts
+        st = self.state
+        if st.heat == 0.0 and not st.switch_on and not facts.switch_past_on:
+            # Cold and off, and not switched on: `transition` returns the state unchanged (tested); the
+            # early part of every episode takes this path, which costs nothing.
+            return
+        new = transition(st, facts, dt, self.cooking)
+        if new.butter_melt >= 1.0 and st.butter_melt < 1.0:
+            self.state = new
+            self._melt_into_puddle()
+            # Redo collisions and constraints at this state: without the butter's contacts, with the weld.
+            mujoco.mj_step1(self.model, self.data)
+            return
+        self.state = new
+
+    def _melt_into_puddle(self) -> None:
+        """Reshape the butter geom into a puddle on the pot floor, stop its collisions, weld it to the pot."""
+        m, d, g = self.model, self.data, self.geometry
+        geom, bb, pb = self.ids.butter_geom, self._weld_butter, self._weld_pot
+        p_b, q_b, r_b = d.xpos[bb].copy(), d.xquat[bb].copy(), d.xmat[bb].reshape(3, 3).copy()
+        pot = self.ids.pot_body
+        p_p, q_p, r_p = d.xpos[pot].copy(), d.xquat[pot].copy(), d.xmat[pot].reshape(3, 3).copy()
+
+        c = r_p.T @ (p_b - p_p)  # butter centre in the pot frame
+        r = math.hypot(c[0], c[1])
+        r_max = max(g.inner_radius - PUDDLE_RADIUS - 0.002, 0.0)
+        if r > r_max:
+            c[:2] *= r_max / r
+        c[2] = g.floor_z + PUDDLE_HALF_HEIGHT + 0.0005  # just above the floor: no z-fighting
+        centre = p_p + r_p @ c
+        m.geom_type[geom] = int(mujoco.mjtGeom.mjGEOM_ELLIPSOID)
+        m.geom_size[geom] = (PUDDLE_RADIUS, 0.85 * PUDDLE_RADIUS, PUDDLE_HALF_HEIGHT)
+        m.geom_rbound[geom] = PUDDLE_RADIUS
+        m.geom_pos[geom] = r_b.T @ (centre - p_b)
+        m.geom_quat[geom] = _quat_conj_mul(q_b, q_p)  # lies flat on the pot floor
+        # Kinematics would otherwise keep placing the geom at the body frame, ignoring the offset.
+        m.geom_sameframe[geom] = int(mujoco.mjtSameFrame.mjSAMEFRAME_NONE)
+        m.geom_contype[geom] = 0
+        m.geom_conaffinity[geom] = 0
+
+        # Weld data: anchor (3), pose of body2 (pot) in body1 (butter): position (3), quaternion (4).
+        pw, qw = d.xpos[pb], d.xquat[pb]
+        m.eq_data[self._weld, 0:3] = 0.0
+        m.eq_data[self._weld, 3:6] = r_b.T @ (pw - p_b)
+        m.eq_data[self._weld, 6:10] = _quat_conj_mul(q_b, qw)
+        d.eq_active[self._weld] = 1
+
+    def _show(self, state: KitchenState) -> None:
+        """Write the state's colours into the model, each part only when its colour changed visibly.
+
+        The colours are those of the progress rounded down to `_COLOUR_LEVELS` levels: a pure function of
+        the current state, whatever the history or the chunking of `step` calls.
+        """
+        key = _colour_key(state)
+        shown = self._shown
+        if key == shown:
+            return
+        m, ids, n = self.model, self.ids, _COLOUR_LEVELS
+        if shown is None or key[0] != shown[0]:
+            rgba = burner_rgba(key[0] / n)
+            m.geom_rgba[ids.burner_geom] = rgba
+            if self._burner_mat >= 0:
+                m.mat_rgba[self._burner_mat] = rgba
+                m.mat_emission[self._burner_mat] = burner_emission(key[0] / n)
+        if shown is None or key[1] != shown[1]:
+            m.geom_rgba[ids.butter_geom] = butter_rgba(key[1] / n)
+        if shown is None or key[2:] != shown[2:]:
+            m.geom_rgba[ids.meatball_geom] = meatball_rgba(key[2] / n, state.meatball_status)
+        self._shown = key
+
+    def _check_warnings(self) -> None:
+        if not any(w.number for w in self._warnings):
+            return
+        bad = [f"{what} x{w.number}" for w, what in zip(self._warnings, _BAD_WARNINGS.values()) if w.number]
+        raise PhysicsError(
+            f"the simulation diverged at t = {self.data.time:.3f} s ({', '.join(bad)}); MuJoCo reset its "
+            "state. Call reset(); if it recurs, lower the controller gains or the timestep"
+        )
+
+
+__all__ = [
+    "MODEL_FIELDS",
+    "POT_MAX_TILT",
+    "KitchenSim",
+    "PotGeometry",
+    "SimState",
+]
