@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 from .errors import ConfigError
 
@@ -70,25 +70,13 @@ class CookingParams:
         about [-0.35, 0.35] rad, off at negative angles.
     """
 
-    melt_time: float = field(
-        default=5.0, metadata={"help": "seconds of full heat to melt the butter"}
-    )
-    cook_time: float = field(
-        default=6.0, metadata={"help": "seconds of full heat to cook the meatball"}
-    )
+    melt_time: float = field(default=5.0, metadata={"help": "seconds of full heat to melt the butter"})
+    cook_time: float = field(default=6.0, metadata={"help": "seconds of full heat to cook the meatball"})
     heat_up_time: float = field(default=1.0, metadata={"help": "burner heat-up time constant [s]"})
-    cool_down_time: float = field(
-        default=3.0, metadata={"help": "burner cool-down time constant [s]"}
-    )
-    min_heat: float = field(
-        default=0.25, metadata={"help": "burner heat that counts as heated [1]"}
-    )
-    switch_on_angle: float = field(
-        default=0.15, metadata={"help": "switch angle that turns on [rad]"}
-    )
-    switch_off_angle: float = field(
-        default=-0.15, metadata={"help": "switch angle that turns off [rad]"}
-    )
+    cool_down_time: float = field(default=3.0, metadata={"help": "burner cool-down time constant [s]"})
+    min_heat: float = field(default=0.25, metadata={"help": "burner heat that counts as heated [1]"})
+    switch_on_angle: float = field(default=0.15, metadata={"help": "switch angle that turns on [rad]"})
+    switch_off_angle: float = field(default=-0.15, metadata={"help": "switch angle that turns off [rad]"})
 
     def __post_init__(self) -> None:
         for name in ("melt_time", "cook_time", "heat_up_time", "cool_down_time"):
@@ -280,11 +268,21 @@ def transition(state: KitchenState, facts: Facts, dt: float, params: CookingPara
                 cook = _advance(cook, exposure, params.cook_time)
                 if cook >= 1.0:
                     status = MeatballStatus.COOKED
-    return replace(
-        state,
-        switch_on=switch_on,
-        heat=heat,
-        butter_melt=butter_melt,
-        meatball_cook=cook,
-        meatball_status=status,
-    )
+    return _trusted_state(switch_on, heat, butter_melt, cook, status)
+
+
+_new, _set = object.__new__, object.__setattr__
+
+
+def _trusted_state(
+    switch_on: bool, heat: float, butter_melt: float, meatball_cook: float, status: MeatballStatus
+) -> KitchenState:
+    """A KitchenState built without re-validation: `transition` runs every physics step, and its rules
+    keep every invariant that `KitchenState.__post_init__` checks (tested against it)."""
+    s = _new(KitchenState)
+    _set(s, "switch_on", switch_on)
+    _set(s, "heat", heat)
+    _set(s, "butter_melt", butter_melt)
+    _set(s, "meatball_cook", meatball_cook)
+    _set(s, "meatball_status", status)
+    return s

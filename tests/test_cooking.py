@@ -303,9 +303,7 @@ def test_a_slower_skill_heats_longer():
 
 def test_zero_dt_changes_only_the_switch():
     s = KitchenState(switch_on=False, heat=0.5, butter_melt=0.5)
-    after = transition(
-        s, Facts(switch_past_on=True, pot_on_burner=True, butter_in_pot=True), 0.0, P
-    )
+    after = transition(s, Facts(switch_past_on=True, pot_on_burner=True, butter_in_pot=True), 0.0, P)
     assert after == dataclasses.replace(s, switch_on=True)
 
 
@@ -409,9 +407,7 @@ def test_facts_cannot_be_past_both_angles():
 
 @pytest.mark.parametrize("dt", [-0.001, math.nan, math.inf])
 def test_dt_validation(dt):
-    with pytest.raises(
-        EldenKitchenError, match=r"dt must be a finite simulated time step >= 0 \[s\]"
-    ):
+    with pytest.raises(EldenKitchenError, match=r"dt must be a finite simulated time step >= 0 \[s\]"):
         transition(initial_state(), Facts(), dt, P)
 
 
@@ -419,3 +415,25 @@ def test_params_are_frozen_and_fields_have_help():
     with pytest.raises(dataclasses.FrozenInstanceError):
         P.melt_time = 1.0  # type: ignore[misc]
     assert all(f.metadata.get("help") for f in dataclasses.fields(CookingParams))
+
+
+def test_transition_results_pass_full_validation():
+    """`transition` builds states without re-validating them (hot path); they must still be valid."""
+    import itertools
+
+    rng = np.random.default_rng(0)
+    params = CookingParams()
+    state = initial_state()
+    combos = list(itertools.product([False, True], repeat=5))
+    for _ in range(3000):
+        on, off, pot, butter, ball = combos[rng.integers(len(combos))]
+        facts = Facts(
+            switch_past_on=on and not off,
+            switch_past_off=off,
+            pot_on_burner=pot,
+            butter_in_pot=butter,
+            meatball_in_pot=ball,
+        )
+        state = transition(state, facts, float(rng.choice([0.0, 0.004, 0.02, 0.5])), params)
+        assert dataclasses.replace(state) == state  # replace() re-runs __post_init__
+        assert isinstance(state.meatball_status, MeatballStatus)
