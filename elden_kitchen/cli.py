@@ -20,6 +20,7 @@ from .errors import EldenKitchenError
 
 # name -> (module, one-line description). Each module defines `Config` and `run(config) -> int`.
 COMMANDS: dict[str, tuple[str, str]] = {
+    "demo": ("elden_kitchen.commands.demo", "run the scripted policy on a few kitchens and print its skills"),
     "render": ("elden_kitchen.commands.render", "render a randomized scene to PNG and print its summary"),
     "replay": ("elden_kitchen.commands.replay", "open a .rrd recording in the rerun viewer, or summarize it"),
 }

@@ -1,0 +1,184 @@
+"""What a kitchen skill costs: wall time per skill, IK time per call, control steps, and the ratio of a
+skill's wall time to the physics-only time of the same physics steps.
+
+Runs the scripted policy for a few episodes. For every skill it records each command the controller
+sent to the simulation (the actuator commands and the number of physics steps they were held), then
+replays that command sequence from the skill's start state with bare `mj_step` calls on a scratch
+`MjData` of the same model, in the same run: that is the physics-only time of exactly those steps.
+The rest of a skill's time splits into the IK (timed per call), the simulation wrapper
+(`KitchenSim.step`: facts and cooking, minus the replayed physics) and the controller itself.
+
+Times are this thread's CPU time by default (`--clock cpu`, `time.thread_time`): on a shared machine
+other processes then do not inflate them, and on an idle core they equal wall time (`--clock wall`).
+Run: `python benchmarks/skills.py [--episodes 5] [--seed 0] [--fact-substeps 1] [--clock cpu|wall]`;
+pin it to one core for stable figures: `taskset -c 0 python benchmarks/skills.py`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import time
+from collections import defaultdict
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco
+import numpy as np
+
+from elden_kitchen.kitchen_skills import SKILL_NAMES, KitchenSkillParams, KitchenSkills
+from elden_kitchen.policy import ScriptedPolicy
+from elden_kitchen.sim import KitchenSim
+
+_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+clock = time.thread_time
+
+
+class _Probe:
+    """Times the IK and the sim's step calls, and records the commands of one skill."""
+
+    def __init__(self, skills: KitchenSkills):
+        self.skills, self.sim = skills, skills.sim
+        ctl = skills.controller
+        self.ik_times: list[float] = []
+        self.step_time = 0.0
+        self.commands: list[tuple[np.ndarray, int]] = []
+        ik_step, sim_step, data = ctl.ik.step, ctl.step_fn, self.sim.data
+
+        def timed_ik(*args, **kwargs):
+            t = clock()
+            out = ik_step(*args, **kwargs)
+            self.ik_times.append(clock() - t)
+            return out
+
+        def timed_step(n: int) -> None:
+            self.commands.append((data.ctrl.copy(), n))
+            t = clock()
+            sim_step(n)
+            self.step_time += clock() - t
+
+        ctl.ik.step = timed_ik  # type: ignore[method-assign]
+        ctl.step_fn = timed_step
+
+    def start(self) -> np.ndarray:
+        self.commands.clear()
+        self.step_time = 0.0
+        m, d = self.sim.model, self.sim.data
+        state = np.empty(mujoco.mj_stateSize(m, _STATE))
+        mujoco.mj_getState(m, d, state, _STATE)
+        return state
+
+    def replay(self, state: np.ndarray, scratch: mujoco.MjData) -> float:
+        """Physics-only seconds of the recorded commands from `state`."""
+        m = self.sim.model
+        mujoco.mj_setState(m, scratch, state, _STATE)
+        mujoco.mj_forward(m, scratch)
+        t = clock()
+        for ctrl, n in self.commands:
+            scratch.ctrl[:] = ctrl
+            mujoco.mj_step(m, scratch, nstep=n)
+        return clock() - t
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--episodes", type=int, default=5)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--max-skills", type=int, default=100)
+    ap.add_argument("--fact-substeps", type=int, default=1, help="KitchenSim fact_substeps")
+    ap.add_argument("--control-dt", type=float, default=None, help="SkillParams.control_dt [s]")
+    ap.add_argument("--clock", choices=("cpu", "wall"), default="cpu", help="thread CPU time or wall time")
+    args = ap.parse_args()
+    global clock
+    clock = time.thread_time if args.clock == "cpu" else time.perf_counter
+
+    sim = KitchenSim(fact_substeps=args.fact_substeps)
+    params = KitchenSkillParams()
+    if args.control_dt is not None:
+        detect = max(
+            params.skills.ik.collision_detection_distance, 1.3 * params.skills.move_speed * args.control_dt
+        )
+        ik = dataclasses.replace(params.skills.ik, collision_detection_distance=detect)
+        skill_params = dataclasses.replace(params.skills, control_dt=args.control_dt, ik=ik)
+        params = dataclasses.replace(params, skills=skill_params)
+    skills = KitchenSkills(sim, params)
+    policy = ScriptedPolicy(sim, skills)
+    probe = _Probe(skills)
+    scratch = mujoco.MjData(sim.model)
+    rows: dict[str, list[tuple[float, float, float, int, int]]] = defaultdict(list)
+    episodes = []
+    ik_total = 0.0
+    for ep in range(args.episodes):
+        sim.reset(args.seed + ep)
+        policy.reset()
+        n_skills = 0
+        for _ in range(args.max_skills):
+            action = policy()
+            state = probe.start()
+            n_ik = len(probe.ik_times)
+            t = clock()
+            result = skills.run(action)
+            wall = clock() - t
+            ik = float(np.sum(probe.ik_times[n_ik:]))
+            ik_total += ik
+            physics = probe.replay(state, scratch)
+            rows[SKILL_NAMES[action]].append(
+                (wall, physics, probe.step_time, result.control_steps, result.physics_steps)
+            )
+            rows["(all)"].append((wall, physics, probe.step_time, result.control_steps, result.physics_steps))
+            n_skills += 1
+            if sim.predicates.success or sim.predicates.failed:
+                break
+        episodes.append((sim.predicates.success, n_skills, sim.time))
+
+    ts = sim.model.opt.timestep
+    ctl = skills.controller
+    print(
+        f"kitchen skills, {args.episodes} episodes from seed {args.seed}: physics step {ts * 1e3:g} ms, "
+        f"control step {ctl.dt * 1e3:g} ms ({ctl.n_physics} physics steps), KitchenSim fact_substeps "
+        f"{args.fact_substeps}; times are {'thread CPU' if args.clock == 'cpu' else 'wall'} time"
+    )
+    ok = [e for e in episodes if e[0]]
+    print(
+        f"  episodes solved {len(ok)}/{len(episodes)}; skills per episode "
+        f"{np.median([e[1] for e in episodes]):.0f} (median); simulated {np.median([e[2] for e in episodes]):.1f} s"
+    )
+    print(
+        f"{'skill':18s} {'n':>4s} {'wall ms':>8s} {'p90':>7s} {'ctrl st':>8s} {'phys st':>8s} "
+        f"{'phys ms':>8s} {'ratio':>6s} {'vs sim':>7s}"
+    )
+    for name in [*SKILL_NAMES, "(all)"]:
+        r = np.array(rows.get(name, []), dtype=float).reshape(-1, 5)
+        if not len(r):
+            continue
+        wall, phys, step = r[:, 0], r[:, 1], r[:, 2]
+        print(
+            f"{name:18s} {len(r):4d} {np.median(wall) * 1e3:8.2f} {np.percentile(wall, 90) * 1e3:7.2f} "
+            f"{np.median(r[:, 3]):8.0f} {np.median(r[:, 4]):8.0f} {np.median(phys) * 1e3:8.2f} "
+            f"{wall.sum() / phys.sum():6.2f} {wall.sum() / step.sum():7.2f}"
+        )
+    r = np.array(rows["(all)"], dtype=float)
+    wall, phys, step = r[:, 0].sum(), r[:, 1].sum(), r[:, 2].sum()
+    ik_calls = np.array(probe.ik_times)
+    print(
+        f"IK: {np.median(ik_calls) * 1e6:.0f} us per call (median; p90 {np.percentile(ik_calls, 90) * 1e6:.0f} us), "
+        f"{len(ik_calls)} calls"
+    )
+    n_ctrl = int(r[:, 3].sum())
+    print(
+        f"command slices: {ctl.substeps / max(ctl.ik_calls, 1):.1f} per IK step (each a KitchenSim.step call); "
+        f"{ctl.ik_calls} IK steps, {n_ctrl} control steps"
+    )
+    print(
+        f"where a skill's wall time goes: physics {phys / wall:.0%}, KitchenSim.step overhead "
+        f"{(step - phys) / wall:.0%}, IK {ik_total / wall:.0%}, controller {(wall - step - ik_total) / wall:.0%}"
+    )
+    print(
+        f"ratio of skill wall time to physics-only time: {wall / phys:.2f}x overall "
+        f"(to KitchenSim.step time: {wall / step:.2f}x); median skill {np.median(r[:, 0]) * 1e3:.2f} ms"
+    )
+
+
+if __name__ == "__main__":
+    main()

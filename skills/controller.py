@@ -1,0 +1,294 @@
+"""The closed-loop Cartesian controller every skill runs on.
+
+Each control step: the target pose at the end of the step is read off a `Path`, one differential IK
+step moves the IK reference toward it, the reference joint angles go to the arm's position actuators
+(with velocity feed-forward, so the overdamped servos do not lag), the gripper command follows its
+ramp, and the physics advances through the caller's `step_fn(n)`. After the step the measured tool
+pose is checked: reached, blocked (the tool stays far from its commanded pose), a skill's own stop
+condition, or out of time. The IK reference starts each skill from the measured joint angles.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from .arm import ArmIds, ArmSpec
+from .contact import GeomSet, contact_pairs
+from .errors import IKError, SkillConfigError
+from .ik import ArmIK, rotation_z_down, yaw_of
+from .kinematics import BodyPoseMirror
+from .params import SkillParams
+from .path import Path, make_leg, wrap_angle
+from .result import SkillResult
+
+StepFn = Callable[[int], None]
+"""Advances the simulation by n physics steps (e.g. `KitchenSim.step`, or n calls of mj_step)."""
+
+
+@dataclass(frozen=True)
+class GripperRamp:
+    """Gripper command ramped linearly from `start` to `end` [m] over `duration` [s] from `t0` [s]."""
+
+    start: float
+    end: float
+    duration: float
+    t0: float = 0.0
+
+    def __call__(self, t: float) -> float:
+        if self.duration <= 0:
+            return self.end
+        f = min(max((t - self.t0) / self.duration, 0.0), 1.0)
+        return self.start + f * (self.end - self.start)
+
+
+Monitor = Callable[["ArmController"], "str | None"]
+"""Called after every control step; a returned string ends the motion with that reason."""
+
+
+class ArmController:
+    """Drives one arm in one simulation through mink IK.
+
+    model, data: the simulation; the controller writes only `data.ctrl` of the arm and gripper
+    arm: names of the arm's parts
+    step_fn: advances the simulation by n physics steps
+    ik_model: the model IK runs on (default: `model`); e.g. `kinematics.kinematic_model(...)`, whose
+        fixture bodies are mirrored from `model` at every skill start
+    collision_pairs: (geoms A, geoms B) name groups in `ik_model` kept apart by the IK
+    posture: nominal arm pose (n,) [rad] the IK is pulled toward (default: the pose at construction)
+    surface_z: height of the work surface [m]; skills' heights are relative to it
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        arm: ArmSpec,
+        step_fn: StepFn,
+        params: SkillParams | None = None,
+        *,
+        ik_model: mujoco.MjModel | None = None,
+        collision_pairs: Sequence[tuple[Sequence[int | str], Sequence[int | str]]] = (),
+        posture: np.ndarray | None = None,
+        surface_z: float = 0.0,
+    ):
+        self.model, self.data, self.step_fn = model, data, step_fn
+        self.params = p = params or SkillParams()
+        self.arm = ArmIds.resolve(model, arm)
+        self.n_physics = p.physics_steps_per_control(model.opt.timestep)
+        self.dt = self.n_physics * float(model.opt.timestep)
+        ik_model = model if ik_model is None else ik_model
+        self.ik = ArmIK(ik_model, arm.arm_joints, arm.tcp_site, p.ik, collision_pairs)
+        self._mirror = BodyPoseMirror(model, ik_model) if ik_model is not model else None
+        self._ik_site = mujoco.mj_name2id(ik_model, mujoco.mjtObj.mjOBJ_SITE, arm.tcp_site)
+        q = data.qpos[self.arm.qpos]
+        self.posture = np.array(q if posture is None else posture, dtype=float)
+        if self.posture.shape != q.shape:
+            raise SkillConfigError(f"posture must have shape {q.shape}, got {self.posture.shape}")
+        self.surface_z = float(surface_z)
+        # Velocity feed-forward: an overdamped position servo lags its target by (kv + damping) / kp.
+        kp = model.actuator_gainprm[self.arm.actuators, 0]
+        kv = -model.actuator_biasprm[self.arm.actuators, 2] + model.dof_damping[self.arm.dofs]
+        self._lead = np.where(kp > 0, kv / np.where(kp > 0, kp, 1.0), 0.0)
+        # A step in a position command is a step in force, kp * step: commands change in slices small
+        # enough that it stays within a fraction of the actuator's force range (a saturated servo with
+        # implicit damping can lock into a period-2 oscillation at a 4 ms physics step), and the gripper's
+        # in slices of `gripper_step` (a jump sets fingers squeezing an object bouncing).
+        act = self.arm.actuators
+        limited = model.actuator_forcelimited[act].astype(bool)
+        frange = np.abs(model.actuator_forcerange[act]).min(axis=1)
+        self._max_ctrl_step = np.where(
+            limited & (kp > 0), p.arm_force_step * frange / np.where(kp > 0, kp, 1.0), np.inf
+        )
+        self._ctrl_lo = model.actuator_ctrlrange[self.arm.actuators, 0]
+        self._ctrl_hi = model.actuator_ctrlrange[self.arm.actuators, 1]
+        self.pads = (GeomSet(model, [self.arm.pads[0]]), GeomSet(model, [self.arm.pads[1]]))
+        self.hand_geoms = GeomSet(
+            model, [g for g in range(model.ngeom) if int(model.geom_bodyid[g]) in self.arm.hand_bodies]
+        )
+        self.physics_steps = 0
+        self.control_steps = 0
+        self.ik_calls = 0
+        self.substeps = 0
+
+    # -- measurements -------------------------------------------------------------------------
+    def tool_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Measured (position (3,), rotation (3, 3)) of the tool site."""
+        d, s = self.data, self.arm.tcp
+        return d.site_xpos[s].copy(), d.site_xmat[s].reshape(3, 3).copy()
+
+    def tool_yaw(self) -> float:
+        return yaw_of(self.data.site_xmat[self.arm.tcp])
+
+    def reference_position(self) -> np.ndarray:
+        """Tool position of the IK reference [m]."""
+        return self.ik.cfg.data.site_xpos[self._ik_site].copy()
+
+    def gripper_command(self) -> float:
+        return float(self.data.ctrl[self.arm.gripper])
+
+    def gripper_ramp(self, closed: bool, t0: float = 0.0, opening: float | None = None) -> GripperRamp:
+        """A ramp of the gripper command to fully closed, or open (to `opening` [m] if given, clipped
+        to the command range), its duration scaled by the way left."""
+        lo, hi = self.arm.gripper_range
+        g0 = self.gripper_command()
+        g1 = lo if closed else (hi if opening is None else float(np.clip(opening, lo, hi)))
+        full = self.params.gripper_close_time if g1 < g0 else self.params.gripper_open_time
+        return GripperRamp(g0, g1, full * abs(g1 - g0) / max(hi - lo, 1e-9), t0)
+
+    def gripper_is_open(self) -> bool:
+        lo, hi = self.arm.gripper_range
+        return self.gripper_command() >= hi - 0.02 * (hi - lo)
+
+    def stand_still(self, duration: float) -> Path:
+        """A path that keeps the tool where it is for `duration` [s]."""
+        pos, yaw = self.tool_pose()[0], self.tool_yaw()
+        return Path((make_leg([pos, pos], [yaw, yaw], 1.0, 1.0, duration),))
+
+    def gripper_opening(self) -> float:
+        """Measured gripper opening (the gripper actuator's length) [m]."""
+        return float(self.data.actuator_length[self.arm.gripper])
+
+    def contacts(self) -> np.ndarray:
+        return contact_pairs(self.data)
+
+    @property
+    def sim_time_used(self) -> float:
+        return self.physics_steps * float(self.model.opt.timestep)
+
+    # -- execution ----------------------------------------------------------------------------
+    def begin(self) -> None:
+        """Start a skill: reset the step counters, mirror the fixtures, start IK from the measured arm."""
+        self.physics_steps = 0
+        self.control_steps = 0
+        if self._mirror is not None:
+            self._mirror()
+        self.ik.sync(self.data.qpos[self.arm.qpos])
+        self.ik.set_posture(self.posture)
+
+    def result(self, name: str, success: bool, reason: str) -> SkillResult:
+        return SkillResult(name, success, reason, self.sim_time_used, self.control_steps, self.physics_steps)
+
+    def _advance(self, n_control: int) -> None:
+        self.step_fn(n_control * self.n_physics)
+        self.physics_steps += n_control * self.n_physics
+        self.control_steps += n_control
+
+    def _command(self, arm_ctrl: np.ndarray, gripper: float | None) -> None:
+        """Move the commands to their new values over one control step, in slices (see __init__)."""
+        d, arm, n = self.data, self.arm, self.n_physics
+        start = d.ctrl[arm.actuators].copy()
+        delta = arm_ctrl - start
+        g0 = float(d.ctrl[arm.gripper])
+        slices = float(np.max(np.abs(delta) / self._max_ctrl_step))
+        if gripper is not None:
+            slices = max(slices, abs(gripper - g0) / self.params.gripper_step)
+        k = int(min(n, max(1, np.ceil(slices - 1e-9))))
+        done = 0
+        for i in range(1, k + 1):
+            f = i / k
+            d.ctrl[arm.actuators] = start + f * delta
+            if gripper is not None:
+                d.ctrl[arm.gripper] = g0 + f * (gripper - g0)
+            steps = round(f * n) - done
+            self.step_fn(steps)
+            done += steps
+        self.physics_steps += n
+        self.control_steps += 1
+        self.substeps += k
+
+    def hold(self, duration: float) -> None:
+        """Keep every command as it is for `duration` [s] (rounded up to whole control steps)."""
+        self._advance(max(1, int(np.ceil(duration / self.dt - 1e-9))))
+
+    def _hold_arm(self) -> None:
+        # Drop the velocity lead, so a held arm does not creep past its last target.
+        self.data.ctrl[self.arm.actuators] = np.clip(self.ik.arm_q(), self._ctrl_lo, self._ctrl_hi)
+
+    def fail(self, name: str, reason: str) -> SkillResult:
+        """End a skill as failed after a dwell (so a failed skill still advances time)."""
+        self.hold(self.params.dwell)
+        return self.result(name, False, reason)
+
+    def follow(
+        self,
+        path: Path,
+        gripper: GripperRamp | None = None,
+        monitor: Monitor | None = None,
+        timeout: float = 10.0,
+        tolerance: float | None = None,
+        converge: bool = True,
+    ) -> str:
+        """Track `path` with the tool; returns why it stopped.
+
+        "reached": the path ended and the tool came within `tolerance` [m] (default
+        `params.position_tolerance`) and `params.yaw_tolerance` of its end (at once if not `converge`);
+        "blocked": the tool stayed `params.blocked_error` from its commanded pose for
+        `params.blocked_time`; "not converged": the settle time ran out after the path's end;
+        "timeout"; "ik failed: ..."; or the monitor's reason.
+        """
+        p, d, arm = self.params, self.data, self.arm
+        tol = p.position_tolerance if tolerance is None else tolerance
+        end_pos, end_yaw = path.end
+        end_rot = rotation_z_down(end_yaw)
+        blocked_steps = max(1, round(p.blocked_time / self.dt))
+        far = 0
+        k = 0
+        q_prev = self.ik.arm_q()
+        q = q_prev
+        last_target: tuple[np.ndarray, float] | None = None
+        while True:
+            t = (k + 1) * self.dt
+            pos, yaw = path.sample(t)
+            # A target the IK reference already sits on (a pause, a gripper ramp) needs no new solve.
+            still = (
+                last_target is not None
+                and float(np.abs(pos - last_target[0]).max()) < 1e-9
+                and abs(yaw - last_target[1]) < 1e-9
+                and self.ik.error()[0] < 1e-4
+            )
+            if not still:
+                try:
+                    q = self.ik.step(pos, rotation_z_down(yaw) if t < path.duration else end_rot, self.dt)
+                except IKError as e:
+                    # Hold where the arm is and dwell: a failed skill still takes time.
+                    self._hold_arm()
+                    self.hold(p.dwell)
+                    return f"ik failed: {e}"
+                self.ik_calls += 1
+                last_target = (pos, yaw)
+            moving = t < path.duration + self.dt
+            lead = self._lead * (q - q_prev) / self.dt if moving else 0.0
+            self._command(
+                np.clip(q + lead, self._ctrl_lo, self._ctrl_hi), None if gripper is None else gripper(t)
+            )
+            q_prev = q
+            k += 1
+            if monitor is not None:
+                reason = monitor(self)
+                if reason is not None:
+                    self._hold_arm()
+                    return reason
+            tool = d.site_xpos[arm.tcp]
+            if np.linalg.norm(tool - self.reference_position()) > p.blocked_error:
+                far += 1
+                if far >= blocked_steps:
+                    self._hold_arm()
+                    return "blocked"
+            else:
+                far = 0
+            if t >= path.duration and (gripper is None or t >= gripper.t0 + gripper.duration):
+                if not converge:
+                    return "reached"
+                err = np.linalg.norm(tool - end_pos)
+                yaw_err = abs(wrap_angle(yaw_of(d.site_xmat[arm.tcp]) - end_yaw))
+                if err <= tol and yaw_err <= p.yaw_tolerance:
+                    return "reached"
+                if t >= path.duration + p.settle_time:
+                    return f"not converged ({err * 1e3:.1f} mm, {yaw_err:.3f} rad off)"
+            if t >= timeout:
+                self._hold_arm()
+                return "timeout"
