@@ -67,7 +67,9 @@ class SpecView:
             return cls.from_dict(spec)
         return cls(
             tuple(
-                FactorView(f.name, tuple(VariableView(v.name, v.size, v.kind, v.n_classes) for v in f.variables))
+                FactorView(
+                    f.name, tuple(VariableView(v.name, v.size, v.kind, v.n_classes) for v in f.variables)
+                )
                 for f in spec.factors
             ),
             int(spec.action_n),

@@ -1,0 +1,122 @@
+"""`elden-kitchen eval-detection`: train every detection method on the same data and report.
+
+Collects a dataset with the scripted policy of `--env` (a registered id such as
+`elden_kitchen/Kitchen-v0`, or `synthetic` for the agent's known-answer system) or reads `--data`,
+trains ELDEN, pCMI, Attn, Input Mask and Attn Mask with one seed, and writes to `--out`:
+`detection.json`, `detection.md` (the table, also printed), `roc.png`, `elden.pt`, and the
+collected `dataset.npz`. `--paper` restores the paper's 500K transitions and 500K batches.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from ..errors import ConfigError
+
+_METHODS = ("elden", "pcmi", "attn", "input_mask", "attn_mask")
+
+
+@dataclass(frozen=True)
+class Config:
+    env: str | None = field(
+        default=None,
+        metadata={"help": "env id to collect from (e.g. elden_kitchen/Kitchen-v0, or 'synthetic')"},
+    )
+    data: str | None = field(default=None, metadata={"help": "a saved dataset (.npz) instead of --env"})
+    out: str = field(default="runs/detection", metadata={"help": "output folder"})
+    methods: tuple[str, ...] = field(default=_METHODS, metadata={"help": "methods to evaluate"})
+    steps: int | None = field(
+        default=None, metadata={"help": "training batches per method (default: the preset's)"}
+    )
+    seed: int = field(default=0, metadata={"help": "seed of the data, split, and every method"})
+    lam: float | None = field(
+        default=None, metadata={"help": "ELDEN's partial-derivative penalty (default: the preset's)"}
+    )
+    mixup: float | None = field(
+        default=None, metadata={"help": "mixup Beta parameter, 0 = off (default: the preset's)"}
+    )
+    epsilon: float | None = field(
+        default=None, metadata={"help": "ELDEN's deployed threshold (default: the preset's)"}
+    )
+    preset: Literal["kitchen", "grid"] = field(
+        default="kitchen", metadata={"help": "Table 2 column for the dynamics model"}
+    )
+    transitions: int = field(default=20_000, metadata={"help": "transitions to collect with --env"})
+    random_fraction: float = field(
+        default=0.2, metadata={"help": "fraction of random actions while collecting"}
+    )
+    ensemble: int | None = field(default=None, metadata={"help": "ensemble size (default 5)"})
+    paper: bool = field(
+        default=False, metadata={"help": "the paper's budget: 500K transitions and 500K batches"}
+    )
+    threads: int = field(
+        default=1,
+        metadata={"help": "torch CPU threads; 1 is fastest for these small matrices on a busy machine"},
+    )
+    progress: bool = field(default=True, metadata={"help": "progress bars"})
+
+    def __post_init__(self) -> None:
+        if (self.env is None) == (self.data is None):
+            raise ConfigError("give exactly one of --env (collect a dataset) and --data (read one)")
+        bad = [m for m in self.methods if m not in _METHODS]
+        if bad or not self.methods:
+            raise ConfigError(f"unknown methods {bad or '(none)'}; valid methods: {', '.join(_METHODS)}")
+        if self.steps is not None and self.steps < 1:
+            raise ConfigError(f"--steps must be >= 1, got {self.steps}")
+        if self.transitions < 10:
+            raise ConfigError(f"--transitions must be >= 10, got {self.transitions}")
+        if self.threads < 1:
+            raise ConfigError(f"--threads must be >= 1, got {self.threads}")
+
+
+def run(config: Config) -> int:
+    import torch
+
+    from ..agent import collect as collect_mod
+    from ..agent.config import DynamicsConfig
+    from ..agent.data import TransitionDataset
+    from ..agent.detection import DetectionConfig, format_table, run_detection
+    from ..agent.errors import AgentError
+
+    torch.set_num_threads(config.threads)
+    out = Path(config.out)
+    try:
+        preset = DynamicsConfig.grid() if config.preset == "grid" else DynamicsConfig.kitchen()
+        if config.paper:
+            preset = preset.with_paper_budget()
+        changes: dict[str, object] = {}
+        if config.steps is not None:
+            changes["n_batches"] = config.steps
+        if config.lam is not None:
+            changes["lam"] = config.lam
+        if config.mixup is not None:
+            changes["mixup_alpha"] = config.mixup
+        if config.epsilon is not None:
+            changes["epsilon"] = config.epsilon
+        if config.ensemble is not None:
+            changes["ensemble_size"] = config.ensemble
+        dyn = preset.replace(**changes)
+        if config.data is not None:
+            data = TransitionDataset.load(config.data)
+        else:
+            env = str(config.env)
+            n = collect_mod.PAPER_TRANSITIONS if config.paper else config.transitions
+            if env not in collect_mod.env_aliases():
+                import elden_kitchen  # noqa: F401  (registers the package's env ids)
+            data = collect_mod.collect(
+                env,
+                max_transitions=n,
+                random_fraction=config.random_fraction,
+                seed=config.seed,
+                progress=config.progress,
+            )
+            data.save(out / "dataset.npz")
+        det = DetectionConfig(methods=tuple(config.methods), dynamics=dyn, seed=config.seed)
+        result = run_detection(data, det, out_dir=out, progress=config.progress)
+    except AgentError as e:
+        raise ConfigError(str(e)) from e
+    print(format_table(result))
+    print(f"wrote {out / 'detection.json'}, {out / 'detection.md'}, {out / 'roc.png'}")
+    return 0

@@ -1,0 +1,139 @@
+"""The transition file format and the generic collector."""
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from elden_kitchen.agent.collect import collect, flatten_obs
+from elden_kitchen.agent.data import TransitionDataset
+from elden_kitchen.agent.errors import AgentConfigError, DatasetError
+from elden_kitchen.agent.synthetic import SyntheticConfig, SyntheticPushEnv, make_synthetic_dataset
+
+
+@pytest.fixture(scope="module")
+def data():
+    return make_synthetic_dataset(1000, seed=3)
+
+
+def test_save_load_round_trip_is_exact_and_atomic(data, tmp_path):
+    path = data.save(tmp_path / "d")
+    assert path.name == "d.npz" and [p.name for p in tmp_path.iterdir()] == ["d.npz"]
+    back = TransitionDataset.load(path)
+    for k in ("obs", "action", "next_obs", "deps", "episode"):
+        assert np.array_equal(getattr(back, k), getattr(data, k)), k
+    assert back.spec == data.spec and back.meta["format_version"] == 1
+    assert back.meta["env_id"] == "synthetic" and back.meta["random_fraction"] == 0.2
+    assert back.action.dtype == np.int64 and back.deps.dtype == np.bool_
+    data.subset(np.arange(10)).save(path)  # overwrite in place
+    assert len(TransitionDataset.load(path)) == 10
+
+
+def test_load_rejects_broken_files_with_clear_messages(data, tmp_path):
+    with pytest.raises(DatasetError, match="no dataset file"):
+        TransitionDataset.load(tmp_path / "missing.npz")
+    np.savez(tmp_path / "partial.npz", obs=data.obs)
+    with pytest.raises(DatasetError, match="missing keys \\['action'"):
+        TransitionDataset.load(tmp_path / "partial.npz")
+    (tmp_path / "junk.npz").write_bytes(b"junk")
+    with pytest.raises(DatasetError, match=r"not a readable \.npz"):
+        TransitionDataset.load(tmp_path / "junk.npz")
+    fields = dict(
+        obs=data.obs,
+        action=data.action,
+        next_obs=data.next_obs,
+        deps=data.deps[:, :, :4],
+        episode=data.episode,
+        spec=np.array(json.dumps(data.spec_dict)),
+        meta=np.array("{}"),
+    )
+    np.savez(tmp_path / "bad.npz", **fields)
+    with pytest.raises(DatasetError, match=r"bad\.npz: deps must be bool with shape \(T, N, N\+1\)"):
+        TransitionDataset.load(tmp_path / "bad.npz")
+
+
+def test_validation_catches_inconsistent_arrays(data):
+    obs = data.obs.copy()
+    obs[0, 6] = 5  # light.on has 2 classes
+    with pytest.raises(DatasetError, match=r"light\.on must hold class indices in \[0, 2\)"):
+        TransitionDataset.from_arrays(
+            data.spec_dict, obs, data.action, data.next_obs, data.deps, data.episode
+        )
+    deps = data.deps.copy()
+    deps[0, 1, 1] = True
+    with pytest.raises(DatasetError, match="self edges for factor 'box'"):
+        TransitionDataset.from_arrays(
+            data.spec_dict, data.obs, data.action, data.next_obs, deps, data.episode
+        )
+    obs = data.obs.copy()
+    obs[3, 0] = np.nan
+    with pytest.raises(DatasetError, match="obs has non-finite values in 1 transitions"):
+        TransitionDataset.from_arrays(
+            data.spec_dict, obs, data.action, data.next_obs, data.deps, data.episode
+        )
+    with pytest.raises(DatasetError, match="discrete actions must lie in \\[0, 6\\)"):
+        TransitionDataset.from_arrays(
+            data.spec_dict, data.obs, data.action + 6, data.next_obs, data.deps, data.episode
+        )
+
+
+def test_split_is_by_episode_and_seeded(data):
+    tr, va, te = data.split((0.8, 0.1, 0.1), seed=0)
+    sets = [set(np.unique(p.episode)) for p in (tr, va, te)]
+    assert all(sets[i].isdisjoint(sets[j]) for i in range(3) for j in range(i + 1, 3))
+    assert len(tr) + len(va) + len(te) == len(data)
+    assert (len(sets[0]), len(sets[1]), len(sets[2])) == (16, 2, 2)
+    again = data.split((0.8, 0.1, 0.1), seed=0)
+    assert np.array_equal(again[2].obs, te.obs)
+    assert not np.array_equal(data.split((0.8, 0.1, 0.1), seed=1)[2].episode, te.episode)
+    with pytest.raises(DatasetError, match="fractions must be > 0 and sum to 1"):
+        data.split((0.5, 0.6))
+    with pytest.raises(DatasetError, match="cannot split 1 episodes into 3 parts"):
+        data.subset(data.episode == 0).split()
+
+
+def test_collector_is_seeded_and_keeps_episode_boundaries(data):
+    again = make_synthetic_dataset(1000, seed=3)
+    assert np.array_equal(again.obs, data.obs) and np.array_equal(again.action, data.action)
+    other = make_synthetic_dataset(1000, seed=4)
+    assert not np.array_equal(other.obs, data.obs)
+    same_ep = data.episode[1:] == data.episode[:-1]
+    assert np.array_equal(data.next_obs[:-1][same_ep], data.obs[1:][same_ep])  # a chain within episodes
+    assert data.n_episodes == 20 and np.bincount(data.episode).tolist() == [50] * 20
+    # The last transition of an episode ends in that episode's true last state, not the next reset.
+    last = np.flatnonzero(~same_ep)
+    assert not np.allclose(data.next_obs[last], data.obs[last + 1])
+    assert 0.1 < data.meta["random_actions"] / len(data) < 0.3
+
+
+class _NoSpec(gym.Env):
+    observation_space = gym.spaces.Box(-1, 1, (1,))
+    action_space = gym.spaces.Discrete(2)
+
+
+class _BadLabels(SyntheticPushEnv):
+    def step(self, action):
+        obs, r, term, trunc, info = super().step(action)
+        info["local_dependencies"] = np.zeros((4, 4), bool)
+        return obs, r, term, trunc, info
+
+
+def test_collector_errors_say_what_is_missing():
+    with pytest.raises(AgentConfigError, match="lacks factor_spec or make_scripted_policy"):
+        collect(_NoSpec(), max_transitions=5, progress=False)
+    with pytest.raises(DatasetError, match="must have shape \\(4, 5\\)"):
+        collect(_BadLabels(), max_transitions=5, progress=False)
+    with pytest.raises(AgentConfigError, match="random_fraction must lie in \\[0, 1\\]"):
+        collect("synthetic", random_fraction=2.0, progress=False)
+    with pytest.raises(AgentConfigError, match="cannot make env 'nope-v0'"):
+        collect("nope-v0", progress=False)
+    spec = SyntheticPushEnv().factor_spec
+    with pytest.raises(DatasetError, match="lacks factor 'drifter'"):
+        flatten_obs(spec, {"agent": [0, 0], "box": [0, 0], "light": [0, 0, 0]})
+
+
+def test_continuous_actions_are_stored_as_vectors():
+    d = collect(lambda: SyntheticPushEnv(SyntheticConfig(action="continuous")), 60, progress=False)
+    assert d.action.shape == (60, 3) and d.action.dtype == np.float32
+    assert d.spec.action_size == 3 and d.spec.action_n == 0

@@ -1,0 +1,134 @@
+"""Detection end to end: the known-answer check on the synthetic system and `eval-detection`."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from elden_kitchen.agent.config import DynamicsConfig
+from elden_kitchen.agent.detection import DetectionConfig, format_table, run_detection
+from elden_kitchen.agent.errors import AgentConfigError
+from elden_kitchen.agent.synthetic import make_synthetic_dataset
+from elden_kitchen.cli import main
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def test_elden_and_pcmi_recover_the_synthetic_local_graph():
+    """20K transitions, a small ensemble, 1000 batches: both detectors find the known graph."""
+    data = make_synthetic_dataset(20_000, seed=0)
+    dyn = DynamicsConfig(
+        ensemble_size=2,
+        encoder_mlp=(32, 32),
+        attn_heads=2,
+        attn_dim=8,
+        attn_out=32,
+        post_attn_mlp=(32, 32),
+        batch_size=64,
+        lr=1e-3,
+        n_batches=1000,
+    )
+    res = run_detection(
+        data, DetectionConfig(methods=("elden", "pcmi", "attn"), dynamics=dyn), progress=False
+    )
+    elden, pcmi, attn = (res.methods[k].metrics for k in ("elden", "pcmi", "attn"))
+    assert elden.roc_auc >= 0.95, format_table(res)
+    assert pcmi.roc_auc >= 0.95, format_table(res)
+    # Beyond telling pairs apart: within the pairs whose label varies (box <- agent only while
+    # pushed, light <- action only near the switch), ELDEN ranks the local state correctly.
+    assert elden.pair_roc_auc >= 0.75, format_table(res)
+    assert (1, 0, False) not in elden.constant_pairs and (0, 4, True) in elden.constant_pairs
+    assert 0.0 <= attn.roc_auc <= 1.0 and res.methods["attn"].shared_with == "elden"
+    assert elden.f1 > 0.7 and pcmi.f1 > 0.7
+
+
+def test_eval_detection_cli_writes_table_json_and_plot(tmp_path, capsys):
+    out = tmp_path / "det"
+    args = [
+        "eval-detection",
+        "--env",
+        "synthetic",
+        "--out",
+        str(out),
+        "--steps",
+        "20",
+        "--transitions",
+        "1500",
+        "--preset",
+        "grid",
+        "--ensemble",
+        "2",
+        "--no-progress",
+    ]
+    assert main(args) == 0
+    printed = capsys.readouterr().out
+    methods = ("elden", "pcmi", "attn", "input_mask", "attn_mask")
+    assert "| method | ROC AUC |" in printed and all(f"| {m} |" in printed for m in methods)
+    report = json.loads((out / "detection.json").read_text())
+    assert report["env_id"] == "synthetic" and list(report["methods"]) == list(methods)
+    assert report["dynamics"]["n_batches"] == 20 and report["dynamics"]["ensemble_size"] == 2
+    for m in methods:
+        r = report["methods"][m]
+        assert 0.0 <= r["roc_auc"] <= 1.0 and 0.0 <= r["f1"] <= 1.0 and "threshold" in r
+    assert report["methods"]["elden"]["train"]["steps"] + report["methods"]["elden"]["train"]["skipped"] == 20
+    md = (out / "detection.md").read_text()
+    assert md.startswith("# Local dependency detection: synthetic") and "| attn_mask |" in md
+    png = (out / "roc.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+    assert (out / "dataset.npz").is_file() and (out / "elden.pt").is_file()
+
+    # The saved dataset runs again through --data, for a subset of the methods.
+    again = tmp_path / "again"
+    assert (
+        main(
+            [
+                "eval-detection",
+                "--data",
+                str(out / "dataset.npz"),
+                "--out",
+                str(again),
+                "--methods",
+                "elden",
+                "attn",
+                "--steps",
+                "5",
+                "--preset",
+                "grid",
+                "--ensemble",
+                "2",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    assert list(json.loads((again / "detection.json").read_text())["methods"]) == ["elden", "attn"]
+
+
+def test_eval_detection_rejects_bad_flags(tmp_path, capsys):
+    assert main(["eval-detection", "--env", "synthetic", "--data", "x.npz"]) == 2
+    assert "exactly one of --env" in capsys.readouterr().err
+    assert main(["eval-detection", "--data", str(tmp_path / "none.npz")]) == 2
+    assert "no dataset file" in capsys.readouterr().err
+    assert main(["eval-detection", "--env", "synthetic", "--methods", "cdl"]) == 2
+    assert "unknown methods ['cdl']; valid methods: elden, pcmi" in capsys.readouterr().err
+
+
+def test_detection_config_validates():
+    with pytest.raises(AgentConfigError, match="valid methods: elden, pcmi, attn, input_mask, attn_mask"):
+        DetectionConfig(methods=("elden", "cdl"))
+    with pytest.raises(AgentConfigError, match="listed twice"):
+        DetectionConfig(methods=("elden", "elden"))
+    one_class = make_synthetic_dataset(500, seed=0)
+    deps = np.zeros_like(one_class.deps)
+    flat = type(one_class)(
+        one_class.obs, one_class.action, one_class.next_obs, deps, one_class.episode, one_class.spec_dict, {}
+    )
+    with pytest.raises(AgentConfigError, match="labels of one class only"):
+        run_detection(flat, DetectionConfig(methods=("elden",)), progress=False)

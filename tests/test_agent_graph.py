@@ -1,0 +1,126 @@
+"""ELDEN's graph: the batched Jacobian against finite differences, reductions, disagreement."""
+
+import numpy as np
+import pytest
+import torch
+from agent_testlib import mixed_spec, random_batch, tiny_config
+
+from elden_kitchen.agent.graph import (
+    dependency_graph,
+    dependency_scores,
+    graph_disagreement,
+    input_jacobian,
+    reduce_jacobian,
+)
+from elden_kitchen.agent.model import EnsembleDynamics
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def _model(spec, seed=1):
+    m = EnsembleDynamics(spec, tiny_config(), seed=seed).double()
+    obs, act, nxt = random_batch(spec, 64, seed=5)
+    m.fit_normalization(obs, act, nxt)
+    return m
+
+
+def _fd_jacobian(m, x, h=1e-6):
+    """Central differences of the prediction w.r.t. each token input slot: (K, E, B, N, T, D)."""
+    pred = lambda z: m.prediction(m(z).raw)  # noqa: E731
+    e, b, n, k = pred(x).shape
+    t, d = x.shape[1:]
+    out = torch.zeros(k, e, b, n, t, d, dtype=x.dtype)
+    for ti in range(t):
+        for di in range(d):
+            xp, xm = x.clone(), x.clone()
+            xp[:, ti, di] += h
+            xm[:, ti, di] -= h
+            out[..., ti, di] = ((pred(xp) - pred(xm)) / (2 * h)).permute(3, 0, 1, 2)
+    return out
+
+
+@pytest.mark.parametrize("action", ["discrete", "continuous"])
+def test_batched_jacobian_equals_finite_differences(action):
+    spec = mixed_spec(4, 0) if action == "discrete" else mixed_spec(0, 3)
+    m = _model(spec)
+    obs, act, _ = random_batch(spec, 6, seed=2)
+    x = m.encode(obs, act)
+    # Random (not one-hot) token inputs too: the Jacobian must hold anywhere, not only on data.
+    x_rand = x + 0.3 * torch.randn(x.shape, generator=torch.Generator().manual_seed(0), dtype=x.dtype)
+    for z in (x, x_rand):
+        jac = input_jacobian(m, z)
+        fd = _fd_jacobian(m, z)
+        assert jac.shape == (m.layout.o_max, 2, 6, 3, 4, m.layout.d_max)
+        assert torch.allclose(jac, fd, atol=1e-6, rtol=1e-5), (jac - fd).abs().max()
+        assert jac.abs().max() > 1e-3  # not trivially zero
+
+
+def test_reduction_follows_the_documented_rule():
+    spec = mixed_spec()
+    m = _model(spec)
+    obs, act, _ = random_batch(spec, 5, seed=3)
+    x = m.encode(obs, act)
+    fd = _fd_jacobian(m, x).abs()
+    scores = reduce_jacobian(m, input_jacobian(m, x), x, "max")  # (B, E, N, T)
+    assert scores.shape == (5, 2, 3, 4)
+    raw = _fd_jacobian(m, x)
+    # Token 0 (factor a) is continuous: max |J| over outputs and its two slots.
+    assert torch.allclose(scores[..., 0], fd[..., 0, :2].amax(dim=(0, -1)).permute(1, 0, 2), atol=1e-6)
+    # Token 3 (the discrete action): max over classes c of |J_c - J_active|.
+    a = torch.as_tensor(act)
+    active = raw[..., 3, :4].gather(-1, a.view(1, 1, 5, 1, 1).expand(*raw.shape[:4], 1))
+    edge = (raw[..., 3, :4] - active).abs().amax(dim=(0, -1)).permute(1, 0, 2)
+    assert torch.allclose(scores[..., 3], edge, atol=1e-6)
+
+
+def test_a_parent_the_network_cannot_see_scores_exactly_zero():
+    spec = mixed_spec()
+    m = _model(spec)
+    with torch.no_grad():
+        m.net.encoder.weights[-1][:, 0, 2] = 0.0  # child a no longer sees factor c's feature ...
+        m.net.encoder.biases[-1][:, 0, 2] = 0.0  # ... at all
+    obs, act, _ = random_batch(spec, 8, seed=4)
+    s = dependency_scores(m, obs, act)
+    assert s.shape == (8, 2, 3, 4)
+    assert (s[:, :, 0, 2] == 0).all()
+    assert (s[:, :, 0, [1, 3]] > 0).all()
+
+
+def test_norm_reduction_is_the_frobenius_norm_of_the_block():
+    spec = mixed_spec(0, 3)
+    m = _model(spec)
+    obs, act, _ = random_batch(spec, 4)
+    x = m.encode(obs, act)
+    jac = input_jacobian(m, x)
+    s = reduce_jacobian(m, jac, x, "norm")
+    want = jac[..., 0, :2].square().sum(dim=(0, -1)).sqrt().permute(1, 0, 2)
+    assert torch.allclose(s[..., 0], want)
+
+
+def test_graph_and_disagreement():
+    scores = torch.tensor([[[[0.0, 0.2, 0.01], [0.5, 0.0, 0.0]], [[0.0, 0.0, 0.3], [0.5, 0.0, 0.0]]]])
+    g = dependency_graph(scores, 0.1)  # (B=1, E=2, N=2, 3)
+    assert g.tolist() == [
+        [[[False, True, False], [True, False, False]], [[False, False, True], [True, False, False]]]
+    ]
+    # Members disagree on entries (0,1) and (0,2): unbiased variance of {0,1} is 0.5; 4 non-self entries.
+    assert graph_disagreement(g).tolist() == pytest.approx([2 * 0.5 / 4])
+    assert graph_disagreement(g, exclude_self=False).tolist() == pytest.approx([2 * 0.5 / 6])
+    assert graph_disagreement(g[:, :1]).tolist() == [0.0]  # one member cannot disagree
+
+
+def test_scores_ignore_the_next_state():
+    """ELDEN differentiates the prediction, so its graph needs no s' (unlike the original)."""
+    spec = mixed_spec()
+    m = _model(spec)
+    obs, act, _ = random_batch(spec, 4)
+    a = dependency_scores(m, obs, act)
+    b = dependency_scores(m, obs.copy(), act.copy())
+    assert torch.equal(a, b)
+    assert np.isfinite(a.numpy()).all()
