@@ -1,16 +1,18 @@
 """What a kitchen skill costs: wall time per skill, IK time per call, control steps, and the ratio of a
 skill's wall time to the physics-only time of the same physics steps.
 
-Runs the scripted policy for a few episodes. For every skill it records each command the controller
-sent to the simulation (the actuator commands and the number of physics steps they were held), then
-replays that command sequence from the skill's start state with bare `mj_step` calls on a scratch
-`MjData` of the same model, in the same run: that is the physics-only time of exactly those steps.
-The rest of a skill's time splits into the IK (timed per call), the simulation wrapper
-(`KitchenSim.step`: facts and cooking, minus the replayed physics) and the controller itself.
+Runs the scripted policy for a few episodes. For every skill it records each `KitchenSim.step` call
+the controller made (the commands at its start, the ramp target, the number of physics steps), then
+replays the same per-physics-step commands from the skill's start state with bare `mj_step` calls on a
+scratch `MjData` of the same model, in the same run: that is the physics-only time of exactly those
+steps (the commands are precomputed, so the replay costs one `ctrl` write and one `mj_step` per
+physics step, or one `mj_step(nstep=n)` while they are held). The rest of a skill's time splits into
+the IK (timed per call), the simulation wrapper (`KitchenSim.step`: the ramp, facts and cooking, minus
+the replayed physics) and the controller itself.
 
 Times are this thread's CPU time by default (`--clock cpu`, `time.thread_time`): on a shared machine
 other processes then do not inflate them, and on an idle core they equal wall time (`--clock wall`).
-Run: `python benchmarks/skills.py [--episodes 5] [--seed 0] [--fact-substeps 1] [--clock cpu|wall]`;
+Run: `python benchmarks/skills.py [--episodes 5] [--seed 0] [--fact-substeps K] [--clock cpu|wall]`;
 pin it to one core for stable figures: `taskset -c 0 python benchmarks/skills.py`.
 """
 
@@ -43,22 +45,28 @@ class _Probe:
         ctl = skills.controller
         self.ik_times: list[float] = []
         self.step_time = 0.0
-        self.commands: list[tuple[np.ndarray, int]] = []
-        ik_step, sim_step, data = ctl.ik.step, ctl.step_fn, self.sim.data
+        self.calls = 0
+        self.commands: list[tuple[np.ndarray, np.ndarray | None, int]] = []
+        sim_step, data = ctl.step_fn, self.sim.data
 
-        def timed_ik(*args, **kwargs):
-            t = clock()
-            out = ik_step(*args, **kwargs)
-            self.ik_times.append(clock() - t)
-            return out
+        def timed(ik_step):
+            def run(*args, **kwargs):
+                t = clock()
+                out = ik_step(*args, **kwargs)
+                self.ik_times.append(clock() - t)
+                return out
 
-        def timed_step(n: int) -> None:
-            self.commands.append((data.ctrl.copy(), n))
+            return run
+
+        def timed_step(n: int, ctrl: np.ndarray | None = None) -> None:
+            self.commands.append((data.ctrl.copy(), None if ctrl is None else np.array(ctrl), n))
+            self.calls += 1
             t = clock()
-            sim_step(n)
+            sim_step(n, ctrl)
             self.step_time += clock() - t
 
-        ctl.ik.step = timed_ik  # type: ignore[method-assign]
+        ctl.ik.step = timed(ctl.ik.step)  # type: ignore[method-assign]
+        ctl.ik.step_down = timed(ctl.ik.step_down)  # type: ignore[method-assign]
         ctl.step_fn = timed_step
 
     def start(self) -> np.ndarray:
@@ -72,12 +80,20 @@ class _Probe:
     def replay(self, state: np.ndarray, scratch: mujoco.MjData) -> float:
         """Physics-only seconds of the recorded commands from `state`."""
         m = self.sim.model
+        steps: list[tuple[np.ndarray, int]] = []
+        for start, target, n in self.commands:
+            if target is None:
+                steps.append((start, n))
+            else:  # KitchenSim.step's ramp, precomputed
+                steps.extend(((target - start) * (i / n) + start, 1) for i in range(1, n))
+                steps.append((target, 1))
         mujoco.mj_setState(m, scratch, state, _STATE)
         mujoco.mj_forward(m, scratch)
+        step = mujoco.mj_step
         t = clock()
-        for ctrl, n in self.commands:
+        for ctrl, n in steps:
             scratch.ctrl[:] = ctrl
-            mujoco.mj_step(m, scratch, nstep=n)
+            step(m, scratch, nstep=n)
         return clock() - t
 
 
@@ -86,14 +102,16 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--max-skills", type=int, default=100)
-    ap.add_argument("--fact-substeps", type=int, default=1, help="KitchenSim fact_substeps")
+    ap.add_argument(
+        "--fact-substeps", type=int, default=None, help="KitchenSim fact_substeps (default: the sim's own)"
+    )
     ap.add_argument("--control-dt", type=float, default=None, help="SkillParams.control_dt [s]")
     ap.add_argument("--clock", choices=("cpu", "wall"), default="cpu", help="thread CPU time or wall time")
     args = ap.parse_args()
     global clock
     clock = time.thread_time if args.clock == "cpu" else time.perf_counter
 
-    sim = KitchenSim(fact_substeps=args.fact_substeps)
+    sim = KitchenSim() if args.fact_substeps is None else KitchenSim(fact_substeps=args.fact_substeps)
     params = KitchenSkillParams()
     if args.control_dt is not None:
         detect = max(
@@ -137,7 +155,7 @@ def main() -> None:
     print(
         f"kitchen skills, {args.episodes} episodes from seed {args.seed}: physics step {ts * 1e3:g} ms, "
         f"control step {ctl.dt * 1e3:g} ms ({ctl.n_physics} physics steps), KitchenSim fact_substeps "
-        f"{args.fact_substeps}; times are {'thread CPU' if args.clock == 'cpu' else 'wall'} time"
+        f"{sim.fact_substeps}; times are {'thread CPU' if args.clock == 'cpu' else 'wall'} time"
     )
     ok = [e for e in episodes if e[0]]
     print(
@@ -167,7 +185,7 @@ def main() -> None:
     )
     n_ctrl = int(r[:, 3].sum())
     print(
-        f"command slices: {ctl.substeps / max(ctl.ik_calls, 1):.1f} per IK step (each a KitchenSim.step call); "
+        f"KitchenSim.step calls: {probe.calls / max(n_ctrl, 1):.2f} per control step; "
         f"{ctl.ik_calls} IK steps, {n_ctrl} control steps"
     )
     print(
@@ -175,8 +193,12 @@ def main() -> None:
         f"{(step - phys) / wall:.0%}, IK {ik_total / wall:.0%}, controller {(wall - step - ik_total) / wall:.0%}"
     )
     print(
-        f"ratio of skill wall time to physics-only time: {wall / phys:.2f}x overall "
-        f"(to KitchenSim.step time: {wall / step:.2f}x); median skill {np.median(r[:, 0]) * 1e3:.2f} ms"
+        f"ratio of skill wall time to physics-only time (bare mj_step): {wall / phys:.2f}x overall; "
+        f"to KitchenSim.step time: {wall / step:.2f}x; KitchenSim.step to bare mj_step: {step / phys:.2f}x"
+    )
+    print(
+        f"median skill {np.median(r[:, 0]) * 1e3:.2f} ms, p90 {np.percentile(r[:, 0], 90) * 1e3:.2f} ms; "
+        f"physics {phys / max(r[:, 4].sum(), 1) * 1e6:.1f} us per step"
     )
 
 

@@ -371,24 +371,24 @@ class KitchenSkills:
         lo, hi = self._wind_band
         phi0 = self.preferred_yaw(pos)
         switch = self.sim.data.xpos[self.sim.ids.switch_body][:2]
-        turns = np.linspace(-np.pi, np.pi, 33 if obj.name == "pot" else 65)
-        best, best_cost = 0.0, np.inf
-        for turn in turns:
-            yaw = yaw0 + turn
-            c, s = np.cos(yaw), np.sin(yaw)
-            tool = goal[:2] - np.array([[c, s], [s, -c]]) @ offset[:2]
-            r1 = r0 + turn - wrap_angle(self.preferred_yaw(tool) - phi0)
-            cost = 100.0 * (max(0.0, lo - r1) + max(0.0, r1 - hi))
-            if obj.name == "pot":
-                reach = float(np.linalg.norm(tool - self._base))
-                cost += abs(turn) + 100.0 * (
-                    max(0.0, reach - kp.carry_reach[1]) + max(0.0, kp.carry_reach[0] - reach)
-                )
-                cost += 100.0 * max(0.0, 0.10 - float(np.linalg.norm(tool - switch)))
-            else:
-                cost += abs(r1 - r0)
-            if cost < best_cost:
-                best, best_cost = float(turn), cost
+        turns = np.linspace(-np.pi, np.pi, 33 if obj.name == "pot" else 65)  # (k,) candidate turns
+        yaw = yaw0 + turns
+        c, s = np.cos(yaw), np.sin(yaw)
+        # The tool position that puts the object at the goal, for each heading (rotation_z_down's xy).
+        tool = goal[:2] - np.stack([c * offset[0] + s * offset[1], s * offset[0] - c * offset[1]], axis=1)
+        rel = tool - self._base
+        heading = np.arctan2(rel[:, 1], rel[:, 0])
+        r1 = r0 + turns - ((heading - phi0 + np.pi) % (2 * np.pi) - np.pi)
+        cost = 100.0 * (np.maximum(0.0, lo - r1) + np.maximum(0.0, r1 - hi))
+        if obj.name == "pot":
+            reach = np.linalg.norm(rel, axis=1)
+            cost += np.abs(turns) + 100.0 * (
+                np.maximum(0.0, reach - kp.carry_reach[1]) + np.maximum(0.0, kp.carry_reach[0] - reach)
+            )
+            cost += 100.0 * np.maximum(0.0, 0.10 - np.linalg.norm(tool - switch, axis=1))
+        else:
+            cost += np.abs(r1 - r0)
+        best = float(turns[int(np.argmin(cost))])
         self.last_target = MoveTarget(Pose(goal, wrap_angle(yaw0 + best)), obj.name)
         return self.move(Pose(goal, wrap_angle(yaw0 + best)), held=obj, turn=best, name=name)
 

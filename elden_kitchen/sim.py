@@ -1,11 +1,12 @@
 """The physics side of the kitchen: one object that owns a simulation, its facts and its cooking state.
 
-`KitchenSim` steps MuJoCo and, after every physics step (or every `fact_substeps` steps), measures the
-`Facts` from the contacts and geometry *of the state just reached* and advances the cooking state machine
-(`cooking.transition`) by the elapsed simulated time. Each physics step is run as `mj_step2` (integrate
-from the current state) then `mj_step1` (kinematics and collisions at the new state), which is bit for bit
-`mj_step`, so after `step()` the positions, contacts, facts, cooking state and predicates all describe the
-same instant: nothing is a step late.
+`KitchenSim` steps MuJoCo and, every `fact_substeps` physics steps (default 5: 20 ms) and at the end of
+every `step` call, measures the `Facts` from the contacts and geometry *of the state just reached* and
+advances the cooking state machine (`cooking.transition`) by the elapsed simulated time. Each physics step
+is run as `mj_step2` (integrate from the current state) then `mj_step1` (kinematics and collisions at the
+new state), which is bit for bit `mj_step`, so after `step()` the positions, contacts, facts, cooking state
+and predicates all describe the same instant: nothing is a step late. `step(n, ctrl=...)` ramps the
+actuator commands linearly to `ctrl` over its n steps (how a controller sends one control step).
 
 Facts (all measured in the current `MjData`):
 
@@ -30,7 +31,7 @@ from __future__ import annotations
 
 import copy
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import mujoco
@@ -233,7 +234,10 @@ class KitchenSim:
         cooking: timings and thresholds of the cooking state machines (default `CookingParams()`).
         layout_params: where `reset(seed)` may place things (default `LayoutParams()`).
         fact_substeps: measure the facts and advance the cooking state every this many physics steps
-            (and at the end of every `step` call) [1]; 1 (the default) measures after every step.
+            (and at the end of every `step` call) [1]. The default 5 (20 ms at the 4 ms step) costs a
+            fifth of measuring after every step (1), about a tenth of the physics, while the cooking takes
+            seconds. A trajectory does not depend on how `step` calls chunk it as long as each call is a
+            whole multiple of fact_substeps (every control step of the skills is); with 1, any chunking.
 
     Attributes (current, after the last physics step): `state` (KitchenState), `facts` (Facts),
     `predicates` (Predicates), `layout` (Layout); `scene`, `model`, `data`, `ids`, `cooking`,
@@ -247,7 +251,7 @@ class KitchenSim:
         scene: Scene | None = None,
         cooking: CookingParams | None = None,
         layout_params: LayoutParams | None = None,
-        fact_substeps: int = 1,
+        fact_substeps: int = 5,
     ):
         if (
             isinstance(fact_substeps, bool)
@@ -285,6 +289,8 @@ class KitchenSim:
         self._dt = float(m.opt.timestep)
         self._settle_steps = round(SETTLE_TIME / self._dt)
         self._views = _Views(self.data)
+        self._ctrl = self.data.ctrl  # a view, valid for the data's lifetime
+        self._fractions: dict[int, np.ndarray] = {}  # ramp fractions i / n, i = 1..n, by n
         self._warnings = [self.data.warning[i] for i in _BAD_WARNINGS]  # live views
         self._rng = np.random.default_rng()
         self._pending = 0
@@ -311,6 +317,9 @@ class KitchenSim:
             g.rim_z,
         )
 
+        self.step_callbacks: list[Callable[[], None]] = []
+        """Called at the end of every `step` call (e.g. once per control step): ground-truth tracking,
+        recording. They must not change the simulation."""
         self.state: KitchenState = initial_state()
         self.facts: Facts = Facts()
         self.predicates: Predicates = evaluate(self.state, self.facts)
@@ -344,31 +353,84 @@ class KitchenSim:
         self._shown = None
         self.forward()
 
-    def step(self, n: int = 1) -> None:
+    def step(self, n: int = 1, ctrl: np.ndarray | Sequence[float] | None = None) -> None:
         """Advance `n` physics steps (`model.opt.timestep` each [s]).
+
+        ctrl: optional actuator command target (nu,): `data.ctrl` moves linearly from its current value
+            to `ctrl` over the `n` steps, a slice before every physics step, and equals `ctrl` for the
+            last one (with `n` 0 it is set at once). A controller's new command thus reaches the
+            actuators as a ramp over its control period rather than as a step.
 
         After each step (or every `fact_substeps`, and always at the end of the call) the facts are
         measured at the state just reached and the cooking state advances by the elapsed time; melting
-        turns the butter into a puddle at the step it completes. Raises PhysicsError if MuJoCo reported
-        a diverging simulation.
+        turns the butter into a puddle at the step it completes. Then the `step_callbacks` run, once.
+        Raises PhysicsError if MuJoCo reported a diverging simulation.
         """
         if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 0:
             raise ConfigError(f"n must be a whole number of physics steps >= 0, got {n!r}")
         if self.layout is None:
             raise ConfigError("call reset() before step()")
-        m, d, k = self.model, self.data, self.fact_substeps
-        step1, step2 = mujoco.mj_step1, mujoco.mj_step2
-        for _ in range(int(n)):
-            step2(m, d)  # integrate from the state step1 prepared
-            step1(m, d)  # kinematics, collisions and constraints at the new state
-            self._pending += 1
-            if self._pending >= k:
-                self._advance()
-        if self._pending:
-            self._advance()
+        d = self.data
+        n = int(n)
+        if ctrl is None:
+            self._run(n, None)
+        else:
+            target = self._ctrl_target(ctrl)
+            if n == 0:
+                d.ctrl[:] = target
+            else:
+                start = d.ctrl.copy()
+                fractions = self._fractions.get(n)
+                if fractions is None:
+                    fractions = self._fractions[n] = np.arange(1, n + 1) / n
+                ramp = np.multiply.outer(fractions, target - start)  # (n, nu)
+                ramp += start
+                ramp[-1] = target
+                self._run(n, ramp)
         self._check_warnings()
         self._show(self.state)
         self.predicates = evaluate(self.state, self.facts)
+        for callback in self.step_callbacks:
+            callback()
+
+    def _run(self, n: int, ramp: np.ndarray | None) -> None:
+        """`n` physics steps (with `ramp`, data.ctrl = ramp[i] before step i), facts and cooking."""
+        m, d, k = self.model, self.data, self.fact_substeps
+        step1, step2 = mujoco.mj_step1, mujoco.mj_step2
+        qpos, switch, on_angle = self._views.qpos, self._consts[0], self._consts[3]
+        now = self._ctrl
+        stale = False
+        pending = self._pending
+        for i in range(n):
+            if ramp is not None:
+                now[:] = ramp[i]
+            step2(m, d)  # integrate from the state step1 prepared
+            step1(m, d)  # kinematics, collisions and constraints at the new state
+            pending += 1
+            if pending >= k:
+                st = self.state
+                if st.heat == 0.0 and not st.switch_on and qpos[switch] < on_angle:
+                    # Cold, off and not switched on: `_advance` would only measure the facts (the
+                    # early part of every episode); they are measured once, at the end.
+                    stale = True
+                else:
+                    self._pending = pending
+                    self._advance()
+                    stale = False
+                pending = 0
+        self._pending = pending
+        if pending or stale:
+            self._advance()
+
+    def _ctrl_target(self, ctrl: np.ndarray | Sequence[float]) -> np.ndarray:
+        target = np.array(ctrl, dtype=float)  # a copy: `ctrl` may be a view of data.ctrl
+        nu = self.model.nu
+        if target.shape != (nu,) or not math.isfinite(float(target.sum())):
+            raise ConfigError(
+                f"ctrl must be {nu} finite actuator commands (one per actuator, model order), got "
+                f"shape {target.shape}; pass a copy of data.ctrl with the commands you change"
+            )
+        return target
 
     def forward(self) -> None:
         """Recompute everything at the current qpos/qvel (after direct writes): kinematics, contacts, facts.
@@ -491,8 +553,7 @@ class KitchenSim:
         self.facts = facts
         st = self.state
         if st.heat == 0.0 and not st.switch_on and not facts.switch_past_on:
-            # Cold and off, and not switched on: `transition` returns the state unchanged (tested); the
-            # early part of every episode takes this path, which costs nothing.
+            # Cold and off, and not switched on: `transition` returns the state unchanged (tested).
             return
         new = transition(st, facts, dt, self.cooking)
         if new.butter_melt >= 1.0 and st.butter_melt < 1.0:

@@ -2,16 +2,19 @@
 
 Each control step: the target pose at the end of the step is read off a `Path`, one differential IK
 step moves the IK reference toward it, the reference joint angles go to the arm's position actuators
-(with velocity feed-forward, so the overdamped servos do not lag), the gripper command follows its
-ramp, and the physics advances through the caller's `step_fn(n)`. After the step the measured tool
-pose is checked: reached, blocked (the tool stays far from its commanded pose), a skill's own stop
-condition, or out of time. The IK reference starts each skill from the measured joint angles.
+(with velocity feed-forward, so the servos do not lag), the gripper command follows its ramp, and
+the physics advances one control period through ONE call of the caller's `step_fn(n, ctrl)`, which
+ramps the commands linearly to their new values over the period's physics steps (a step in a
+position command is a step in force, kp x step). After the step the measured tool pose is checked:
+reached, blocked (the tool stays far from its commanded pose), a skill's own stop condition, or out
+of time. The IK reference starts each skill from the measured joint angles.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import mujoco
 import numpy as np
@@ -19,14 +22,44 @@ import numpy as np
 from .arm import ArmIds, ArmSpec
 from .contact import GeomSet, contact_pairs
 from .errors import IKError, SkillConfigError
-from .ik import ArmIK, rotation_z_down, yaw_of
+from .ik import ArmIK, yaw_of
 from .kinematics import BodyPoseMirror
 from .params import SkillParams
 from .path import Path, make_leg, wrap_angle
 from .result import SkillResult
 
-StepFn = Callable[[int], None]
-"""Advances the simulation by n physics steps (e.g. `KitchenSim.step`, or n calls of mj_step)."""
+
+class StepFn(Protocol):
+    """Advances the simulation by `n` physics steps (e.g. `KitchenSim.step`, or `mujoco_stepper`).
+
+    With `ctrl` (the full command vector, (nu,)), `data.ctrl` moves linearly from its current value to
+    `ctrl` over the `n` steps, a slice before each physics step, reaching it at the last; without, the
+    commands stay as they are. The callee must not keep a reference to `ctrl`.
+    """
+
+    def __call__(self, n: int, ctrl: np.ndarray | None = None) -> None: ...
+
+
+def mujoco_stepper(model: mujoco.MjModel, data: mujoco.MjData) -> StepFn:
+    """A `StepFn` on plain MuJoCo: `mj_step`, with the linear command ramp of the protocol."""
+
+    def step(n: int, ctrl: np.ndarray | None = None) -> None:
+        if ctrl is None:
+            if n > 0:
+                mujoco.mj_step(model, data, nstep=n)
+            return
+        target = np.array(ctrl, dtype=float)
+        start = data.ctrl.copy()
+        delta = target - start
+        for i in range(1, n):
+            np.multiply(delta, i / n, out=data.ctrl)
+            data.ctrl += start
+            mujoco.mj_step(model, data)
+        data.ctrl[:] = target
+        if n > 0:
+            mujoco.mj_step(model, data)
+
+    return step
 
 
 @dataclass(frozen=True)
@@ -54,7 +87,8 @@ class ArmController:
 
     model, data: the simulation; the controller writes only `data.ctrl` of the arm and gripper
     arm: names of the arm's parts
-    step_fn: advances the simulation by n physics steps
+    step_fn: advances the simulation by n physics steps, ramping the commands (`StepFn`); default
+        `mujoco_stepper(model, data)`. It is called once per control step.
     ik_model: the model IK runs on (default: `model`); e.g. `kinematics.kinematic_model(...)`, whose
         fixture bodies are mirrored from `model` at every skill start
     collision_pairs: (geoms A, geoms B) name groups in `ik_model` kept apart by the IK
@@ -67,7 +101,7 @@ class ArmController:
         model: mujoco.MjModel,
         data: mujoco.MjData,
         arm: ArmSpec,
-        step_fn: StepFn,
+        step_fn: StepFn | None = None,
         params: SkillParams | None = None,
         *,
         ik_model: mujoco.MjModel | None = None,
@@ -75,7 +109,8 @@ class ArmController:
         posture: np.ndarray | None = None,
         surface_z: float = 0.0,
     ):
-        self.model, self.data, self.step_fn = model, data, step_fn
+        self.model, self.data = model, data
+        self.step_fn: StepFn = step_fn if step_fn is not None else mujoco_stepper(model, data)
         self.params = p = params or SkillParams()
         self.arm = ArmIds.resolve(model, arm)
         self.n_physics = p.physics_steps_per_control(model.opt.timestep)
@@ -84,27 +119,25 @@ class ArmController:
         self.ik = ArmIK(ik_model, arm.arm_joints, arm.tcp_site, p.ik, collision_pairs)
         self._mirror = BodyPoseMirror(model, ik_model) if ik_model is not model else None
         self._ik_site = mujoco.mj_name2id(ik_model, mujoco.mjtObj.mjOBJ_SITE, arm.tcp_site)
+        self._ref_xpos = self.ik.cfg.data.site_xpos[self._ik_site]
         q = data.qpos[self.arm.qpos]
         self.posture = np.array(q if posture is None else posture, dtype=float)
         if self.posture.shape != q.shape:
             raise SkillConfigError(f"posture must have shape {q.shape}, got {self.posture.shape}")
         self.surface_z = float(surface_z)
-        # Velocity feed-forward: an overdamped position servo lags its target by (kv + damping) / kp.
+        # Velocity feed-forward: a position servo following a moving target lags it by
+        # (kv + damping) / kp times its speed.
         kp = model.actuator_gainprm[self.arm.actuators, 0]
         kv = -model.actuator_biasprm[self.arm.actuators, 2] + model.dof_damping[self.arm.dofs]
         self._lead = np.where(kp > 0, kv / np.where(kp > 0, kp, 1.0), 0.0)
-        # A step in a position command is a step in force, kp * step: commands change in slices small
-        # enough that it stays within a fraction of the actuator's force range (a saturated servo with
-        # implicit damping can lock into a period-2 oscillation at a 4 ms physics step), and the gripper's
-        # in slices of `gripper_step` (a jump sets fingers squeezing an object bouncing).
-        act = self.arm.actuators
-        limited = model.actuator_forcelimited[act].astype(bool)
-        frange = np.abs(model.actuator_forcerange[act]).min(axis=1)
-        self._max_ctrl_step = np.where(
-            limited & (kp > 0), p.arm_force_step * frange / np.where(kp > 0, kp, 1.0), np.inf
-        )
+        self._lead_rate = self._lead / self.dt  # lead per unit of reference change over a step
         self._ctrl_lo = model.actuator_ctrlrange[self.arm.actuators, 0]
         self._ctrl_hi = model.actuator_ctrlrange[self.arm.actuators, 1]
+        act = self.arm.actuators
+        contiguous = bool(np.all(np.diff(act) == 1))
+        self._act: slice | np.ndarray = slice(int(act[0]), int(act[-1]) + 1) if contiguous else act
+        self._ctrl = data.ctrl  # views, valid for the data's lifetime
+        self._tcp_xpos = data.site_xpos[self.arm.tcp]
         self.pads = (GeomSet(model, [self.arm.pads[0]]), GeomSet(model, [self.arm.pads[1]]))
         self.hand_geoms = GeomSet(
             model, [g for g in range(model.ngeom) if int(model.geom_bodyid[g]) in self.arm.hand_bodies]
@@ -112,7 +145,6 @@ class ArmController:
         self.physics_steps = 0
         self.control_steps = 0
         self.ik_calls = 0
-        self.substeps = 0
 
     # -- measurements -------------------------------------------------------------------------
     def tool_pose(self) -> tuple[np.ndarray, np.ndarray]:
@@ -172,41 +204,59 @@ class ArmController:
     def result(self, name: str, success: bool, reason: str) -> SkillResult:
         return SkillResult(name, success, reason, self.sim_time_used, self.control_steps, self.physics_steps)
 
-    def _advance(self, n_control: int) -> None:
-        self.step_fn(n_control * self.n_physics)
-        self.physics_steps += n_control * self.n_physics
-        self.control_steps += n_control
-
     def _command(self, arm_ctrl: np.ndarray, gripper: float | None) -> None:
-        """Move the commands to their new values over one control step, in slices (see __init__)."""
-        d, arm, n = self.data, self.arm, self.n_physics
-        start = d.ctrl[arm.actuators].copy()
-        delta = arm_ctrl - start
-        g0 = float(d.ctrl[arm.gripper])
-        slices = float(np.max(np.abs(delta) / self._max_ctrl_step))
+        """One control step: the arm (and gripper) commands ramp to their new values over it."""
+        target = self._ctrl.copy()
+        target[self._act] = arm_ctrl
         if gripper is not None:
-            slices = max(slices, abs(gripper - g0) / self.params.gripper_step)
-        k = int(min(n, max(1, np.ceil(slices - 1e-9))))
-        done = 0
-        for i in range(1, k + 1):
-            f = i / k
-            d.ctrl[arm.actuators] = start + f * delta
-            if gripper is not None:
-                d.ctrl[arm.gripper] = g0 + f * (gripper - g0)
-            steps = round(f * n) - done
-            self.step_fn(steps)
-            done += steps
-        self.physics_steps += n
+            target[self.arm.gripper] = gripper
+        self.step_fn(self.n_physics, ctrl=target)
+        self.physics_steps += self.n_physics
         self.control_steps += 1
-        self.substeps += k
+
+    def _arm_command(self, q: np.ndarray, q_prev: np.ndarray | None) -> np.ndarray:
+        """Arm commands for reference `q` reached from `q_prev` over a step (None: at rest), in range."""
+        c = q + self._lead_rate * (q - q_prev) if q_prev is not None else q.copy()
+        np.maximum(c, self._ctrl_lo, out=c)
+        return np.minimum(c, self._ctrl_hi, out=c)
 
     def hold(self, duration: float) -> None:
         """Keep every command as it is for `duration` [s] (rounded up to whole control steps)."""
-        self._advance(max(1, int(np.ceil(duration / self.dt - 1e-9))))
+        for _ in range(max(1, int(np.ceil(duration / self.dt - 1e-9)))):
+            self.step_fn(self.n_physics)
+            self.physics_steps += self.n_physics
+            self.control_steps += 1
+
+    def track(self, position: np.ndarray, yaw: float, gripper: float) -> bool:
+        """One control step toward a top-down tool pose, for a caller that plans its own motion.
+
+        One IK step moves the reference toward `position` (3,) [m] with the tool's x axis at `yaw`
+        [rad]; the arm commands (with velocity feed-forward) and the gripper command `gripper` [m]
+        (clipped to its range) ramp to their new values over the step; the physics runs one control
+        period (`dt` [s]) through `step_fn`. Call `begin()` once before the first call (e.g. at an
+        episode's reset). Returns False if the IK found no solution: the arm then holds its reference
+        for the step (time still passes).
+        """
+        pos = np.asarray(position, dtype=float)
+        if pos.shape != (3,) or not np.isfinite(pos).all() or not np.isfinite(yaw):
+            raise SkillConfigError(
+                f"track needs a finite tool position (3,) [m] and yaw [rad], got {position!r}, {yaw!r}"
+            )
+        lo, hi = self.arm.gripper_range
+        grip = float(np.clip(gripper, lo, hi))
+        q_prev = self.ik.arm_q()
+        try:
+            q = self.ik.step_down(pos, float(yaw), self.dt)
+        except IKError:
+            self._command(self._arm_command(q_prev, None), grip)
+            return False
+        self.ik_calls += 1
+        self._command(self._arm_command(q, q_prev), grip)
+        return True
 
     def _hold_arm(self) -> None:
         # Drop the velocity lead, so a held arm does not creep past its last target.
-        self.data.ctrl[self.arm.actuators] = np.clip(self.ik.arm_q(), self._ctrl_lo, self._ctrl_hi)
+        self._ctrl[self._act] = self._arm_command(self.ik.arm_q(), None)
 
     def fail(self, name: str, reason: str) -> SkillResult:
         """End a skill as failed after a dwell (so a failed skill still advances time)."""
@@ -233,37 +283,37 @@ class ArmController:
         p, d, arm = self.params, self.data, self.arm
         tol = p.position_tolerance if tolerance is None else tolerance
         end_pos, end_yaw = path.end
-        end_rot = rotation_z_down(end_yaw)
         blocked_steps = max(1, round(p.blocked_time / self.dt))
+        tool, ref, dist = self._tcp_xpos, self._ref_xpos, mujoco.mju_dist3
         far = 0
         k = 0
         q_prev = self.ik.arm_q()
         q = q_prev
-        last_target: tuple[np.ndarray, float] | None = None
+        last_pos: np.ndarray | None = None
+        last_yaw = 0.0
         while True:
             t = (k + 1) * self.dt
             pos, yaw = path.sample(t)
             # A target the IK reference already sits on (a pause, a gripper ramp) needs no new solve.
             still = (
-                last_target is not None
-                and float(np.abs(pos - last_target[0]).max()) < 1e-9
-                and abs(yaw - last_target[1]) < 1e-9
+                last_pos is not None
+                and yaw == last_yaw
+                and bool((pos == last_pos).all())
                 and self.ik.error()[0] < 1e-4
             )
             if not still:
                 try:
-                    q = self.ik.step(pos, rotation_z_down(yaw) if t < path.duration else end_rot, self.dt)
+                    q = self.ik.step_down(pos, yaw if t < path.duration else end_yaw, self.dt)
                 except IKError as e:
                     # Hold where the arm is and dwell: a failed skill still takes time.
                     self._hold_arm()
                     self.hold(p.dwell)
                     return f"ik failed: {e}"
                 self.ik_calls += 1
-                last_target = (pos, yaw)
+                last_pos, last_yaw = pos, yaw
             moving = t < path.duration + self.dt
-            lead = self._lead * (q - q_prev) / self.dt if moving else 0.0
             self._command(
-                np.clip(q + lead, self._ctrl_lo, self._ctrl_hi), None if gripper is None else gripper(t)
+                self._arm_command(q, q_prev if moving else None), None if gripper is None else gripper(t)
             )
             q_prev = q
             k += 1
@@ -272,8 +322,7 @@ class ArmController:
                 if reason is not None:
                     self._hold_arm()
                     return reason
-            tool = d.site_xpos[arm.tcp]
-            if np.linalg.norm(tool - self.reference_position()) > p.blocked_error:
+            if dist(tool, ref) > p.blocked_error:
                 far += 1
                 if far >= blocked_steps:
                     self._hold_arm()
@@ -283,7 +332,7 @@ class ArmController:
             if t >= path.duration and (gripper is None or t >= gripper.t0 + gripper.duration):
                 if not converge:
                     return "reached"
-                err = np.linalg.norm(tool - end_pos)
+                err = dist(tool, end_pos)
                 yaw_err = abs(wrap_angle(yaw_of(d.site_xmat[arm.tcp]) - end_yaw))
                 if err <= tol and yaw_err <= p.yaw_tolerance:
                     return "reached"

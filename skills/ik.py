@@ -8,14 +8,18 @@ arm joint is held exactly still. It never touches the simulation's `MjData`.
 `step` builds the same QP as `mink.solve_ik` with a `DofFreezingTask` on the non-arm dofs, but solves it
 over the arm's dofs only, with the configuration and velocity limits (both boxes on a hinge arm) as
 simple bounds, straight with daqp: it is the per-control-step hot path, and `mink.solve_ik`'s generic
-assembly costs more than the physics it drives. `step_reference` solves through `mink.solve_ik`;
-tests check that the two agree.
+assembly costs more than the physics it drives. On an arm-only IK model (`kinematics.kinematic_model`)
+it also assembles the frame and posture residuals itself, with the same operations as mink's tasks
+(mink's compiled SE(3) helpers, the posture task's identity Jacobian in closed form).
+`step_reference` solves through `mink.solve_ik`; tests check that the two agree.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import daqp
 import mink
@@ -23,6 +27,12 @@ import mujoco
 import numpy as np
 
 from .errors import IKError, SkillConfigError
+
+_se3: Any
+try:  # mink's compiled SE(3) helpers, which its FrameTask uses; without them, the task's own methods
+    from mink.lie import _lie_ops_c as _se3
+except ImportError:  # pragma: no cover - mink built without its extension
+    _se3 = None
 
 __all__ = ["ArmIK", "IKError", "IKParams", "rotation_z_down", "yaw_of"]
 
@@ -169,17 +179,44 @@ class ArmIK:
         self._v = np.zeros(model.nv)
         n_rows = self._n + (self.collision_limit.max_num_contacts if self.collision_limit is not None else 0)
         self._sense = np.zeros(n_rows, dtype=np.int32)
+        self._no_candidates = np.zeros(0, dtype=int)
         self._init_collision_gate()
+        # The fast residuals (arm-only model): the same numbers as mink's FrameTask and PostureTask.
+        self._site_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site)
+        self._target = np.zeros(7)  # wxyz_xyz
+        self._target_set = False
+        self._frame_stale = False  # the mink FrameTask's target lags `_target`
+        self._jac = np.zeros((6, model.nv))
+        self._frame_cost = np.asarray(self.frame.cost, dtype=float)
+        self._post_cost = np.asarray(self.posture.cost, dtype=float)
+        self._fast = (
+            _se3 is not None
+            and self._all_arm
+            and self.posture.lm_damping == 0.0
+            and self._post_cost.shape == (model.nv,)
+        )
+        self._post_c = self.posture.gain * self._post_cost**2  # posture part of c, per unit of q - q*
+        self._post_diag = self._post_cost**2
+        self._qpos = self.cfg.data.qpos  # a view, valid for the configuration's lifetime
+        self._reach_dt = -1.0
+        self._reach = np.zeros(self._n)
 
     def _init_collision_gate(self) -> None:
         # mink culls pairs by bounding spheres; a counter top's is metres wide, so every arm geom would
         # reach mink's narrow phase every step. A cheaper, still conservative gate runs first: a static
-        # geom (welded to the world) is bounded by its world box, a moving one by its sphere; mink's
-        # limit is evaluated only when some pair's bounds come within the detection distance.
+        # geom (welded to the world) is bounded by its world box, a moving one by its sphere; only the
+        # pairs whose bounds come within the detection distance reach the narrow phase, which computes
+        # their rows as mink's limit does (a pair beyond that distance has no row in mink either).
         if self.collision_limit is None:
             return
-        m = self.model
-        pairs = np.array(self.collision_limit.geom_id_pairs, dtype=int).reshape(-1, 2)
+        m, lim = self.model, self.collision_limit
+        pairs = np.array(lim.geom_id_pairs, dtype=int).reshape(-1, 2)
+        self._pairs = [(int(a), int(b)) for a, b in pairs]
+        self._pair_bodies = [(int(m.geom_bodyid[a]), int(m.geom_bodyid[b])) for a, b in self._pairs]
+        self._fromto = np.zeros(6)
+        self._normal = np.zeros(3)
+        self._jac1 = np.zeros((3, m.nv))
+        self._jac2 = np.zeros((3, m.nv))
         static = m.body_weldid[m.geom_bodyid[pairs]] == 0  # (p, 2)
         swap = static[:, 0] & ~static[:, 1]
         pairs[swap] = pairs[swap][:, ::-1]
@@ -188,6 +225,14 @@ class ArmIK:
         self._gate_r = m.geom_rbound[self._gate_a] + np.where(
             self._gate_static_b, 0.0, m.geom_rbound[self._gate_b]
         )
+        self._gate_moving = np.flatnonzero(~self._gate_static_b)
+        # A first test for when every obstacle is static: the lowest point of the moving geoms' spheres
+        # against the top of the highest obstacle box (an arm far above them needs no pair tests).
+        self._gate_low_geoms = np.unique(self._gate_a)
+        self._gate_low_r = m.geom_rbound[self._gate_low_geoms]
+        self._gate_top = np.inf
+        reach = lim.collision_detection_distance + self._gate_r
+        self._gate_reach2 = reach * reach  # (p,): squared distance to a box that keeps a pair
         self._gate_center = np.zeros((len(pairs), 3))
         self._gate_half = np.zeros((len(pairs), 3))
 
@@ -201,15 +246,52 @@ class ArmIK:
             "sij,sj->si", R, m.geom_aabb[b, :3]
         )
         self._gate_half[self._gate_static_b] = np.einsum("sij,sj->si", np.abs(R), m.geom_aabb[b, 3:])
+        if not len(self._gate_moving):
+            top = self._gate_center[:, 2] + self._gate_half[:, 2]
+            self._gate_top = float(top.max()) + self.collision_limit.collision_detection_distance
+
+    def _collision_candidates(self) -> np.ndarray:
+        """Indices (ascending) of the collision pairs whose bounds are within the detection distance."""
+        d = self.cfg.data
+        moving = self._gate_moving
+        if len(moving):
+            self._gate_center[moving] = d.geom_xpos[self._gate_b[moving]]
+        elif float((d.geom_xpos[self._gate_low_geoms, 2] - self._gate_low_r).min()) > self._gate_top:
+            return self._no_candidates
+        outside = np.abs(d.geom_xpos[self._gate_a] - self._gate_center)
+        outside -= self._gate_half
+        np.maximum(outside, 0.0, out=outside)
+        return np.flatnonzero(np.einsum("ij,ij->i", outside, outside) <= self._gate_reach2)
 
     def _collision_possible(self) -> bool:
-        d = self.cfg.data
-        moving = ~self._gate_static_b
-        if moving.any():
-            self._gate_center[moving] = d.geom_xpos[self._gate_b[moving]]
-        outside = np.maximum(np.abs(d.geom_xpos[self._gate_a] - self._gate_center) - self._gate_half, 0.0)
-        gap = np.sqrt((outside * outside).sum(axis=1)) - self._gate_r
-        return bool((gap <= self.collision_limit.collision_detection_distance).any())  # type: ignore[union-attr]
+        return len(self._collision_candidates()) > 0
+
+    def _collision_rows(self, candidates: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """mink `CollisionAvoidanceLimit.compute_qp_inequalities`'s active rows for the candidate
+        pairs: (G (k, nv), h (k,)), in pair order."""
+        lim, m, d = self.collision_limit, self.model, self.cfg.data
+        assert lim is not None
+        distmax, min_dist = lim.collision_detection_distance, lim.minimum_distance_from_collisions
+        gain, relax = lim.gain, lim.bound_relaxation
+        fromto, normal, jac1, jac2 = self._fromto, self._normal, self._jac1, self._jac2
+        rows, h = [], []
+        for idx in candidates.tolist():
+            g1, g2 = self._pairs[idx]
+            dist = mujoco.mj_geomDistance(m, d, g1, g2, distmax, fromto)
+            if abs(dist - distmax) < 1e-12:
+                continue
+            normal[:] = fromto[3:] - fromto[:3]
+            mujoco.mju_normalize3(normal)
+            b1, b2 = self._pair_bodies[idx]
+            mujoco.mj_jac(m, d, jac2, None, fromto[3:], b2)
+            mujoco.mj_jac(m, d, jac1, None, fromto[:3], b1)
+            jac2 -= jac1
+            row = normal @ jac2
+            h.append(gain * (dist - min_dist) / dt + relax if dist > min_dist else relax)
+            rows.append(-row if dist >= 0 else row)
+        if not rows:
+            return self._no_rows, self._no_h
+        return np.array(rows), np.array(h)
 
     def _arm_part(self, q: np.ndarray) -> np.ndarray:
         q = np.asarray(q, dtype=float)
@@ -251,9 +333,37 @@ class ArmIK:
         return T.translation(), T.rotation().as_matrix()
 
     def _set_target(self, position: np.ndarray, rotation: np.ndarray) -> None:
-        wxyz = np.empty(4)
-        mujoco.mju_mat2Quat(wxyz, np.ascontiguousarray(rotation, dtype=float).ravel())
-        self.frame.set_target(mink.SE3(np.concatenate([wxyz, np.asarray(position, dtype=float)])))
+        t = self._target
+        mujoco.mju_mat2Quat(t[:4], np.ascontiguousarray(rotation, dtype=float).ravel())
+        t[4:] = position
+        self._target_set = True
+        self._frame_stale = True
+
+    def _sync_frame_task(self) -> None:
+        if self._frame_stale:
+            self.frame.set_target(mink.SE3(self._target.copy()))
+            self._frame_stale = False
+
+    def _frame_pose(self) -> np.ndarray:
+        d = self.cfg.data
+        return _se3.xmat_xpos_to_wxyz_xyz(d.site_xmat[self._site_id], d.site_xpos[self._site_id])
+
+    def _frame_residual(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """mink `FrameTask.compute_qp_residual`, step by step: (weighted Jacobian, weighted error, mu)."""
+        d, s, jac = self.cfg.data, self._site_id, self._jac
+        xmat = d.site_xmat[s]
+        frame = _se3.xmat_xpos_to_wxyz_xyz(xmat, d.site_xpos[s])
+        mujoco.mj_jacSite(self.model, d, jac[:3], jac[3:], s)
+        body_jac = _se3.se3_rotation_adjoint_from_xmat(xmat) @ jac
+        error = _se3.se3_rminus(self._target, frame)
+        jacobian = -_se3.se3_jlog(_se3.se3_inverse_multiply(self._target, frame)) @ body_jac
+        cost, task = self._frame_cost, self.frame
+        weighted_error = cost * (-task.gain * error)
+        return (
+            cost[:, None] * jacobian,
+            weighted_error,
+            task.lm_damping * float(weighted_error @ weighted_error),
+        )
 
     def step(self, position: np.ndarray, rotation: np.ndarray, dt: float) -> np.ndarray:
         """One differential IK step toward the target pose; integrates the configuration.
@@ -262,42 +372,77 @@ class ArmIK:
         Raises IKError when the QP has no solution.
         """
         self._set_target(position, rotation)
+        return self._solve_step(position, dt)
+
+    def step_down(self, position: np.ndarray, yaw: float, dt: float) -> np.ndarray:
+        """`step` toward the tool pointing down with its x axis at `yaw` [rad] (`rotation_z_down`)."""
+        # rotation_z_down(yaw) is a half turn about the horizontal axis at yaw / 2.
+        t = self._target
+        t[0], t[1], t[2], t[3] = 0.0, math.cos(0.5 * yaw), math.sin(0.5 * yaw), 0.0
+        t[4:] = position
+        self._target_set = True
+        self._frame_stale = True
+        return self._solve_step(position, dt)
+
+    def _solve_step(self, position: np.ndarray, dt: float) -> np.ndarray:
         cfg = self.cfg
-        w_frame, e_frame, mu_frame = self.frame.compute_qp_residual(cfg)
-        w_post, e_post, mu_post = self.posture.compute_qp_residual(cfg)
-        if not self._all_arm:
-            arm = self.dof_adr
-            w_frame, w_post = w_frame[:, arm], w_post[:, arm]
-        H = w_frame.T @ w_frame + w_post.T @ w_post  # (n, n)
-        H.flat[:: self._n + 1] += self.params.damping + mu_frame + mu_post
-        c = -(e_frame @ w_frame + e_post @ w_post)
-        q = cfg.data.qpos[self.qpos_adr]
-        gain, reach = self.config_limit.gain, self._vmax * dt
+        if self._fast:
+            w_frame, e_frame, mu_frame = self._frame_residual()
+            # The posture task's Jacobian is the identity: its Gram matrix is diagonal.
+            H = w_frame.T @ w_frame  # (n, n)
+            H.reshape(-1)[:: self._n + 1] += self._post_diag + (self.params.damping + mu_frame)
+            c = self._post_c * (self._qpos - self.posture.target_q)
+            c -= e_frame @ w_frame
+            q = self._qpos
+        else:
+            self._sync_frame_task()
+            w_frame, e_frame, mu_frame = self.frame.compute_qp_residual(cfg)
+            w_post, e_post, mu_post = self.posture.compute_qp_residual(cfg)
+            if not self._all_arm:
+                arm = self.dof_adr
+                w_frame, w_post = w_frame[:, arm], w_post[:, arm]
+            H = w_frame.T @ w_frame + w_post.T @ w_post  # (n, n)
+            H.flat[:: self._n + 1] += self.params.damping + mu_frame + mu_post
+            c = -(e_frame @ w_frame + e_post @ w_post)
+            q = self._qpos[self.qpos_adr]
+        if dt != self._reach_dt:
+            self._reach_dt, self._reach = dt, self._vmax * dt
+        gain, reach, n = self.config_limit.gain, self._reach, self._n
         bounds = self._bounds
-        np.minimum(gain * (self._hi - q), reach, out=bounds[: self._n])
-        np.maximum(gain * (self._lo - q), -reach, out=bounds[self._n :])
+        np.minimum(gain * (self._hi - q), reach, out=bounds[:n])
+        np.maximum(gain * (self._lo - q), -reach, out=bounds[n:])
         G, h = self._no_rows, self._no_h
-        if self.collision_limit is not None and self._collision_possible():
-            col = self.collision_limit.compute_qp_inequalities(cfg, dt)
-            if col.G is not None and col.h is not None:
-                active = np.flatnonzero(np.isfinite(col.h))
-                G = col.G[active] if self._all_arm else col.G[np.ix_(active, self.dof_adr)]
-                h = col.h[active]
-        G = np.ascontiguousarray(G)
+        if self.collision_limit is not None:
+            candidates = self._collision_candidates()
+            if len(candidates):
+                G, h = self._collision_rows(candidates, dt)
+                if len(h) and not self._all_arm:
+                    G = G[:, self.dof_adr]
         m = len(h)
-        upper = np.concatenate([bounds[: self._n], h]) if m else bounds[: self._n]
-        lower = np.concatenate([bounds[self._n :], np.full(m, -1e30)]) if m else bounds[self._n :]
-        x, _, flag, _ = daqp.solve(H, c, G, upper, lower, self._sense[: self._n + m])
-        if flag <= 0 or not np.all(np.isfinite(x)):
+        if m:
+            G = np.ascontiguousarray(G)
+            upper = np.concatenate([bounds[:n], h])
+            lower = np.concatenate([bounds[n:], np.full(m, -1e30)])
+        else:
+            upper, lower = bounds[:n], bounds[n:]
+        x, _, flag, _ = daqp.solve(H, c, G, upper, lower, self._sense[: n + m])
+        if flag <= 0 or not math.isfinite(float(x.sum())):
             raise IKError(f"no IK solution toward {np.round(position, 3).tolist()} (daqp exit flag {flag})")
-        v = self._v
+        v, model, d = self._v, self.model, cfg.data
         v[self.dof_adr] = x / dt
-        cfg.integrate_inplace(v, dt)
-        return cfg.data.qpos[self.qpos_adr].copy()
+        # Configuration.integrate_inplace: integrate, then kinematics and the com-based quantities the
+        # Jacobians need.
+        mujoco.mj_integratePos(model, self._qpos, v, dt)
+        mujoco.mj_kinematics(model, d)
+        mujoco.mj_comPos(model, d)
+        if model.neq:
+            mujoco.mj_makeConstraint(model, d)
+        return self._qpos[self.qpos_adr]
 
     def step_reference(self, position: np.ndarray, rotation: np.ndarray, dt: float) -> np.ndarray:
         """`step` through `mink.solve_ik` (full-size QP, frozen dofs as equality constraints)."""
         self._set_target(position, rotation)
+        self._sync_frame_task()
         try:
             v = mink.solve_ik(
                 self.cfg,
@@ -317,8 +462,16 @@ class ArmIK:
 
     def error(self) -> tuple[float, float]:
         """(position error [m], orientation error [rad]) of the configuration to the last target."""
-        e = self.frame.compute_error(self.cfg)
-        return float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
+        if not self._target_set:
+            raise SkillConfigError("no IK target yet: call step() first")
+        if _se3 is not None:
+            e = _se3.se3_rminus(self._target, self._frame_pose())
+        else:
+            self._sync_frame_task()
+            e = self.frame.compute_error(self.cfg)
+        return math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]), math.sqrt(
+            e[3] * e[3] + e[4] * e[4] + e[5] * e[5]
+        )
 
     def solve(
         self,

@@ -36,9 +36,6 @@ class SkillParams:
     gripper_close_time: ramp time of the gripper command from open to closed [s] (a step slams the
         fingers into the object)
     gripper_open_time: ramp time from closed to open [s]
-    arm_force_step: largest change of an arm command within one physics step, as a fraction of the
-        actuator's force range over its kp (commands change in slices within a control step)
-    gripper_step: largest change of the gripper command within one physics step [m]
     grasp_radius: distance of the tool to the grasp point within which GRASP applies [m]
     grasp_lift: height GRASP lifts the object to check that it comes along [m]
     grasp_lift_ratio: fraction of the hand's lift the object must follow for a grasp to succeed
@@ -68,8 +65,6 @@ class SkillParams:
     dwell: float = 0.5
     gripper_close_time: float = 0.4
     gripper_open_time: float = 0.25
-    arm_force_step: float = 0.5
-    gripper_step: float = 0.001
     grasp_radius: float = 0.025
     grasp_lift: float = 0.05
     grasp_lift_ratio: float = 0.7

@@ -46,6 +46,19 @@ class Leg:
         object.__setattr__(
             self, "duration", float((self.starts + self.durations).max()) if len(self.durations) else 0.0
         )
+        # Plain floats for `sample`, which runs every control step.
+        pts = np.asarray(self.points, dtype=float)
+        segments = tuple(
+            (
+                float(t0),
+                float(T),
+                *(float(v) for v in pts[i + 1] - pts[i]),
+                float(self.yaws[i + 1] - self.yaws[i]),
+            )
+            for i, (t0, T) in enumerate(zip(self.starts, self.durations))
+        )
+        object.__setattr__(self, "_segments", segments)
+        object.__setattr__(self, "_origin", (*(float(v) for v in pts[0]), float(self.yaws[0])))
 
     @property
     def length(self) -> float:
@@ -53,13 +66,24 @@ class Leg:
 
     def sample(self, t: float) -> tuple[np.ndarray, float]:
         """(position (3,), yaw) at time t [s] from the leg's start."""
-        p, yaw = self.points[0].copy(), float(self.yaws[0])
-        for i in range(len(self.durations)):
-            T = self.durations[i]
-            s = min_jerk((t - self.starts[i]) / T) if T > 0 else float(t >= self.starts[i])
-            p += s * (self.points[i + 1] - self.points[i])
-            yaw += s * float(self.yaws[i + 1] - self.yaws[i])
-        return p, yaw
+        x, y, z, yaw = self._origin  # type: ignore[attr-defined]
+        for t0, T, dx, dy, dz, dyaw in self._segments:  # type: ignore[attr-defined]
+            if T > 0:
+                tau = (t - t0) / T
+                s = (
+                    0.0
+                    if tau <= 0.0
+                    else 1.0
+                    if tau >= 1.0
+                    else tau * tau * tau * (10.0 + tau * (-15.0 + 6.0 * tau))
+                )
+            else:
+                s = float(t >= t0)
+            x += s * dx
+            y += s * dy
+            z += s * dz
+            yaw += s * dyaw
+        return np.array((x, y, z)), yaw
 
 
 def make_leg(

@@ -323,18 +323,19 @@ def test_switch_facts_from_the_hinge_angle(sim, angle, past_on, past_off):
     assert (sim.facts.switch_past_on, sim.facts.switch_past_off) == (past_on, past_off)
 
 
-def test_facts_are_never_a_step_late(sim):
-    # The pot drops onto the burner and the switch is flipped by its own motion; after every step the
-    # facts equal those of a fresh kinematics + collision pass at the current state, and the latch follows
-    # the angle in the same step.
+@pytest.mark.parametrize("chunk", [1, 3])
+def test_facts_are_never_a_step_late(sim, chunk):
+    # The pot drops onto the burner and the switch is flipped by its own motion; after every step call
+    # (whatever its length against fact_substeps) the facts equal those of a fresh kinematics + collision
+    # pass at the current state, and the latch follows the angle in the same call.
     b = burner_top(sim)
     sim.set_object_pose("pot", (b[0], b[1], b[2] + 0.004))
     sim.data.qpos[sim.ids.switch_qpos] = 0.0
     sim.data.qfrc_applied[sim.ids.switch_dof] = 0.04  # [N m], twice the hinge's friction: it turns on
     sim.forward()
     seen_on = seen_switch = False
-    for _ in range(150):
-        sim.step(1)
+    for _ in range(150 // chunk):
+        sim.step(chunk)
         fresh = copy.copy(sim.data)
         mujoco.mj_forward(sim.model, fresh)
         assert sim.measure_facts(fresh) == sim.facts
@@ -488,10 +489,12 @@ def test_reset_without_seed_continues_the_seeded_draws(scene):
     assert a.layout == b.layout and a.layout != KitchenSim(scene).layout
 
 
-def test_chunking_of_step_calls_does_not_change_the_trajectory(scene):
+@pytest.mark.parametrize(("fact_substeps", "chunks"), [(1, (1, 7)), (5, (5, 35))])
+def test_chunking_of_step_calls_does_not_change_the_trajectory(scene, fact_substeps, chunks):
+    # Facts every step: any chunking; every k steps: chunks of whole multiples of k (as the skills use).
     runs = []
-    for chunk in (1, 7):
-        sim = KitchenSim(scene)
+    for chunk in chunks:
+        sim = KitchenSim(scene, fact_substeps=fact_substeps)
         sim.reset(layout=LAYOUT)
         pot_on_burner(sim)
         butter_in_pot(sim)
@@ -500,6 +503,42 @@ def test_chunking_of_step_calls_does_not_change_the_trajectory(scene):
             sim.step(chunk)
         runs.append(sim.get_state())
     assert runs[0] == runs[1]
+
+
+def test_ctrl_ramp_is_linear_per_physics_step_and_ends_on_the_target(scene):
+    sims = []
+    for _ in range(2):
+        sim = KitchenSim(scene)
+        sim.reset(layout=LAYOUT)
+        sims.append(sim)
+    ramped, manual = sims
+    start = ramped.data.ctrl.copy()
+    target = start.copy()
+    target[:7] += [0.2, -0.1, 0.15, 0.1, -0.2, 0.3, 0.25]
+    target[7] = 0.01
+    calls = []
+    ramped.step_callbacks.append(lambda: calls.append(ramped.time))
+    ramped.step(20, ctrl=target)
+    for i in range(1, 21):  # the same commands, one physics step at a time; the last is the target
+        manual.step(1, ctrl=target if i == 20 else (target - start) * (i / 20) + start)
+    assert ramped.get_state() == manual.get_state()
+    np.testing.assert_array_equal(ramped.data.ctrl, target)
+    assert calls == [pytest.approx(20 * ramped.model.opt.timestep)]  # callbacks once per call
+    ramped.step(0, ctrl=start)  # no steps: the commands are set at once
+    np.testing.assert_array_equal(ramped.data.ctrl, start)
+    held = ramped.data.ctrl.copy()
+    ramped.step(5)  # without ctrl the commands stay
+    np.testing.assert_array_equal(ramped.data.ctrl, held)
+
+
+def test_ctrl_ramp_rejects_bad_targets_with_the_fix(sim):
+    nu = sim.model.nu
+    with pytest.raises(ConfigError, match=rf"ctrl must be {nu} finite actuator commands.*got shape \(3,\)"):
+        sim.step(5, ctrl=[0.0, 0.0, 0.0])
+    bad = sim.data.ctrl.copy()
+    bad[2] = np.nan
+    with pytest.raises(ConfigError, match=r"copy of data\.ctrl"):
+        sim.step(5, ctrl=bad)
 
 
 def test_fact_substeps_measure_at_a_sub_rate(scene):

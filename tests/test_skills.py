@@ -2,7 +2,7 @@
 
 One module-scoped run drives a fixed skill sequence over 20 seeded layouts (every MOVE_TO target, both
 carries, three grasps with a 2 s hold each, both toggles), watching joint limits and arm penetration
-after every command slice; the tests below assert on what it recorded.
+after every physics step; the tests below assert on what it recorded.
 """
 
 from __future__ import annotations
@@ -68,8 +68,14 @@ def _run_layout(sim: KitchenSim, ks: KitchenSkills, seed: int, rec: Record) -> N
     fixed[list(ids.counter_geoms) + list(ids.stove_geoms)] = True
     step = sim.step
 
-    def watched(n: int) -> None:
-        step(n)
+    def watched(n: int, ctrl: np.ndarray | None = None) -> None:
+        # The same ramp as KitchenSim.step's, one physics step at a time, so every state is checked.
+        start = d.ctrl.copy()
+        for i in range(1, n + 1):
+            step(1, None if ctrl is None else (ctrl if i == n else (ctrl - start) * (i / n) + start))
+            check()
+
+    def check() -> None:
         q = d.qpos[arm]
         rec.joint_excess = max(rec.joint_excess, float(np.max(np.maximum(lo - q, q - hi))))
         if d.ncon:
@@ -218,6 +224,7 @@ def test_ik_failure_is_a_failed_skill_not_an_exception(kitchen, monkeypatch):
         raise IKError("no IK solution (test)")
 
     monkeypatch.setattr(ks.controller.ik, "step", fail)
+    monkeypatch.setattr(ks.controller.ik, "step_down", fail)
     t0 = sim.time
     r = ks.run(MOVE_TO_BUTTER)
     assert not r.success and r.reason.startswith("ik failed")
@@ -317,3 +324,90 @@ def test_minimum_jerk_leg_respects_speed_and_acceleration_and_ends_still():
     assert np.linalg.norm(v, axis=1).max() <= 0.5 * np.sqrt(2) + 1e-3
     assert np.linalg.norm(a, axis=1).max() <= 2.0 * np.sqrt(2) + 0.05
     assert np.linalg.norm(v[:5], axis=1).max() < 1e-2 and np.linalg.norm(v[-5:], axis=1).max() < 1e-2
+
+
+# -- one control step at a time: ArmController.track ----------------------------------------------
+def test_track_runs_one_control_step_per_call_and_reaches_a_pose(kitchen):
+    sim, ks = kitchen
+    ctl = ks.controller
+    calls = []
+    step = ctl.step_fn
+
+    def counted(n: int, ctrl: np.ndarray | None = None) -> None:
+        calls.append(n)
+        step(n, ctrl)
+
+    ctl.step_fn = counted
+    ctl.begin()
+    start = ctl.tool_pose()[0]
+    goal = start + np.array([0.06, -0.04, -0.05])
+    yaw = ctl.tool_yaw() + 0.4
+    lo, hi = ctl.arm.gripper_range
+    t0 = sim.time
+    for k in range(1, 26):  # 2 s at 12.5 Hz
+        assert ctl.track(goal, yaw, 0.5 * (lo + hi))
+        assert sim.time - t0 == pytest.approx(k * ctl.dt)
+    assert calls == [ctl.n_physics] * 25  # one physics call per control step
+    pos = ctl.tool_pose()[0]
+    assert np.linalg.norm(pos - goal) < 3e-3
+    assert abs((ctl.tool_yaw() - yaw + np.pi) % (2 * np.pi) - np.pi) < 0.02
+    assert ctl.gripper_opening() == pytest.approx(0.5 * (lo + hi), abs=1e-3)
+    assert ctl.control_steps == 25 and ctl.physics_steps == 25 * ctl.n_physics
+    # A gripper command outside the range is clipped, not rejected.
+    ctl.track(goal, yaw, 1.0)
+    assert sim.data.ctrl[ctl.arm.gripper] == hi
+
+
+def test_track_holds_the_arm_on_an_ik_failure_and_rejects_bad_targets(kitchen, monkeypatch):
+    sim, ks = kitchen
+    ctl = ks.controller
+    from elden_kitchen.skills.errors import IKError
+
+    ctl.begin()
+    for _ in range(5):  # settle on the reference
+        ctl.track(ctl.reference_position(), ctl.tool_yaw(), ctl.gripper_command())
+
+    def fail(*args, **kwargs):
+        raise IKError("no IK solution (test)")
+
+    monkeypatch.setattr(ctl.ik, "step_down", fail)
+    q0, t0 = sim.data.qpos[sim.ids.arm_qpos].copy(), sim.time
+    assert ctl.track(ctl.tool_pose()[0] + [0.3, 0.0, 0.0], 0.0, 0.0) is False
+    assert sim.time - t0 == pytest.approx(ctl.dt)
+    assert np.abs(sim.data.qpos[sim.ids.arm_qpos] - q0).max() < 2e-3
+    for bad in ([0.1, 0.2], [0.1, np.nan, 0.3]):
+        with pytest.raises(SkillConfigError, match=r"finite tool position \(3,\)"):
+            ctl.track(np.array(bad), 0.0, 0.0)
+
+
+def test_controller_on_plain_mujoco_ramps_like_kitchen_sim():
+    # Without a step_fn the controller steps MuJoCo itself (mujoco_stepper), with the same command ramp.
+    import mujoco
+
+    from elden_kitchen.kitchen_skills import PANDA
+    from elden_kitchen.layout import apply_layout, sample_layout
+    from elden_kitchen.skills.controller import ArmController, mujoco_stepper
+
+    scene = build_scene()
+    m = scene.model
+    datas = []
+    for _ in range(2):
+        d = scene.make_data()
+        apply_layout(m, d, scene.ids, sample_layout(0))
+        datas.append(d)
+    a, b = datas
+    ctl = ArmController(m, a, PANDA)
+    ctl.begin()
+    goal = ctl.tool_pose()[0] + [0.0, 0.05, 0.0]
+    start = a.ctrl.copy()
+    assert ctl.track(goal, ctl.tool_yaw(), 0.02)
+    target = a.ctrl.copy()
+    n = ctl.n_physics
+    for i in range(1, n + 1):  # the ramp by hand, on a copy of the start state
+        b.ctrl[:] = target if i == n else (target - start) * (i / n) + start
+        mujoco.mj_step(m, b)
+    np.testing.assert_array_equal(a.qpos, b.qpos)
+    np.testing.assert_array_equal(a.qvel, b.qvel)
+    stepper = mujoco_stepper(m, b)
+    stepper(3)  # without ctrl the commands stay
+    np.testing.assert_array_equal(b.ctrl, target)

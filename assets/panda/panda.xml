@@ -5,12 +5,13 @@
 
   <default>
     <default class="panda">
-      <joint armature="0.1" damping="1" frictionloss="0"/>
+      <joint armature="0.3" damping="1" frictionloss="0"/>
       <geom rgba="0.92 0.92 0.95 1" contype="1" conaffinity="1" condim="3" friction="0.6 0.005 0.0001"
             solref="0.01 1"/>
-      <position kp="4500" kv="450" forcerange="-87 87"/>
+      <position kp="4500" kv="120" forcerange="-87 87"/>
       <default class="wrist">
-        <position kp="2000" kv="200" forcerange="-12 12"/>
+        <joint armature="0.1"/>
+        <position kp="2000" kv="30" forcerange="-12 12"/>
       </default>
       <default class="dark">
         <geom rgba="0.25 0.25 0.28 1"/>
@@ -20,7 +21,7 @@
         <geom rgba="0.25 0.25 0.28 1"/>
         <default class="pad">
           <!-- Rubber pads: high friction, torsional friction (condim 4), stiff, elliptic-cone friendly. -->
-          <geom type="box" condim="4" friction="1.2 0.05 0.0001" solref="0.008 1" solimp="0.95 0.99 0.001"
+          <geom type="box" condim="4" friction="1.2 0.05 0.0001" solref="0.01 1" solimp="0.95 0.99 0.001"
                 priority="1" rgba="0.1 0.1 0.1 1"/>
         </default>
       </default>
@@ -53,17 +54,17 @@
               <geom name="link4_forearm" type="capsule" size="0.05" fromto="-0.0825 0.08 0 -0.0825 0.25 0"/>
               <body name="link5" pos="-0.0825 0.384 0" quat="0.7071068 -0.7071068 0 0" gravcomp="1">
                 <inertial pos="-0.011 0.0425 -0.2326" mass="1.23" diaginertia="0.0356 0.0294 0.0087"/>
-                <joint name="joint5" axis="0 0 1" range="-2.8973 2.8973"/>
+                <joint name="joint5" class="wrist" axis="0 0 1" range="-2.8973 2.8973"/>
                 <geom name="link5_body" type="capsule" size="0.045" fromto="0 0.04 -0.16 0 0.04 -0.08"/>
                 <geom name="link5_wrist" type="capsule" size="0.045" fromto="0 0 -0.06 0 0 0.0"/>
                 <body name="link6" quat="0.7071068 0.7071068 0 0" gravcomp="1">
                   <inertial pos="0.0601 -0.0141 -0.0104" mass="1.67" diaginertia="0.0020 0.0043 0.0054"/>
-                  <joint name="joint6" axis="0 0 1" range="-0.0175 3.7525"/>
+                  <joint name="joint6" class="wrist" axis="0 0 1" range="-0.0175 3.7525"/>
                   <geom name="link6_body" type="capsule" size="0.045" fromto="0 0 -0.03 0 0 0.02"/>
                   <geom name="link6_arm" type="capsule" size="0.04" fromto="0.0 0 0 0.088 0 0" class="dark"/>
                   <body name="link7" pos="0.088 0 0" quat="0.7071068 0.7071068 0 0" gravcomp="1">
                     <inertial pos="0.0105 0.0043 0.0612" mass="0.74" diaginertia="0.0125 0.0100 0.0048"/>
-                    <joint name="joint7" axis="0 0 1" range="-2.8973 2.8973"/>
+                    <joint name="joint7" class="wrist" axis="0 0 1" range="-2.8973 2.8973"/>
                     <geom name="link7_flange" type="cylinder" size="0.045 0.02" pos="0 0 0.06" class="dark"/>
                     <body name="hand" pos="0 0 0.107" quat="0.9238795 0 0 -0.3826834" gravcomp="1">
                       <inertial pos="0 0 0.03" mass="0.73" diaginertia="0.0025 0.0024 0.0017"/>
