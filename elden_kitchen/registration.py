@@ -5,6 +5,10 @@ from __future__ import annotations
 # id -> (entry point, max_episode_steps or None, kwargs)
 ENVS: dict[str, tuple[str, int | None, dict]] = {}
 
+# The kitchen: 100 skills per episode (the seed's horizon); the low level at 25 Hz for 80 s.
+ENVS["elden_kitchen/Kitchen-v0"] = ("elden_kitchen.envs.kitchen:KitchenEnv", 100, {})
+ENVS["elden_kitchen/KitchenLowLevel-v0"] = ("elden_kitchen.envs.kitchen:KitchenLowLevelEnv", 2000, {})
+
 # The seed's grid worlds (episode lengths from ELDEN Table 2; Minecraft's is ours, see its docstring).
 ENVS["elden_kitchen/Thawing-v0"] = ("elden_kitchen.envs.gridworlds.thawing:ThawingEnv", 20, {})
 ENVS["elden_kitchen/CarWash-v0"] = ("elden_kitchen.envs.gridworlds.carwash:CarWashEnv", 100, {})

@@ -1,0 +1,249 @@
+"""Ground-truth local dependencies, derived from what the simulation did during a transition.
+
+Nothing here is written per skill. A `DependencyTracker` watches every physics step of a transition and
+marks child <- parent (factor level) when:
+
+1. **contact**: factor P's geoms push factor C's geoms while C moves, with a net contact force (normal
+   plus friction) above `FORCE_FRACTION` of C's weight, so that a resting passenger does not "move" its
+   carrier (the butter in a lifted pot: `butter <- pot`, not `pot <- butter`). The fingers belong to
+   both `gripper` and `eef` (they ride on the hand); the arm and hand to `eef`, whose weight is the whole
+   arm's, so the servo-driven arm is not "moved" by what it holds; the counter and floor to no factor.
+   A carried object gets `object <- eef, gripper`. The gripper's opening is set by what its fingers
+   close on: `gripper <- X` when X touches the fingers while the opening changes.
+2. **weld**: the melted butter is welded to the pot; while welded and moving, `butter <- pot`.
+3. **action**: the action drives the arm: `eef <- action` when the end effector moved, `gripper <- action`
+   when the opening changed.
+4. **targeting**: a skill reports which factors' poses set its motion (MOVE_TO butter reads the butter);
+   `eef <- target` when the end effector moved.
+5. **state machines**, compared step by step: stove on/heat changed -> `stove <- switch`; melt progressed
+   -> `butter <- pot, stove, switch`; cook progressed or the status changed -> `meatball <- butter, pot,
+   stove, switch`.
+
+Self edges are excluded. The factor-level matrix has shape (N, N + 1): child x (parents, action last).
+The variable-level matrix (on request) marks every variable of a child factor that changed during the
+transition as depending on every variable of each parent factor (and on the action column).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .factors import FactorSpec
+from .observation import FACTORS
+
+if TYPE_CHECKING:
+    from .cooking import KitchenState
+    from .sim import KitchenSim
+
+F = {name: i for i, name in enumerate(FACTORS)}
+N = len(FACTORS)
+ACTION = N  # column index of the action
+
+# Motion thresholds as speeds: above the numerical jitter of resting bodies, below any real motion.
+MOVE_SPEED = 5e-3  # [m/s]
+TURN_SPEED = 5e-2  # [rad/s]
+SCALAR_RATE = 2.5e-3  # gripper opening [m/s], switch angle [rad/s]
+CHANGE_EPS = 1e-9  # melt, cook, heat: any change
+FORCE_FRACTION = 0.2  # of the child's weight: the least net contact force that counts as pushing it
+
+
+def _geom_factor_masks(sim: KitchenSim) -> np.ndarray:
+    """(ngeom,) bitmask of the factors each geom belongs to (0: the counter, the floor)."""
+    m, ids = sim.model, sim.ids
+    mask = np.zeros(m.ngeom, dtype=np.int64)
+    fingers = {int(m.geom_bodyid[g]) for g in ids.pad_geoms} | set(ids.finger_bodies)
+    for g in ids.arm_geoms:
+        mask[g] |= 1 << F["eef"]
+        if int(m.geom_bodyid[g]) in fingers:
+            mask[g] |= 1 << F["gripper"]
+    for name, geoms in (
+        ("butter", (ids.butter_geom,)),
+        ("meatball", (ids.meatball_geom,)),
+        ("pot", ids.pot_geoms),
+        ("stove", ids.stove_geoms),
+        ("switch", ids.switch_geoms),
+    ):
+        for g in geoms:
+            mask[g] |= 1 << F[name]
+    return mask
+
+
+class DependencyTracker:
+    """Accumulates one transition's local dependencies: `begin`, then `observe` after every `sim.step`
+    call (the env registers it in `sim.step_callbacks`, so it samples at the control rate), then `matrix()`."""
+
+    def __init__(self, sim: KitchenSim):
+        self.sim = sim
+        self._mask = _geom_factor_masks(sim)
+        self._edges = np.zeros((N, N + 1), dtype=bool)
+        self._moved_any = np.zeros(N, dtype=bool)
+        self._prev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._prev_state: KitchenState | None = None
+        self._prev_time = 0.0
+        self._weld = getattr(sim, "_weld", None)
+        m, ids = sim.model, sim.ids
+        g = float(np.linalg.norm(m.opt.gravity))
+        mass = np.full(N, np.inf)  # the stove is a fixture: nothing pushes it
+        mass[F["eef"]] = float(m.body_subtreemass[m.body("panda/link0").id])
+        mass[F["gripper"]] = float(sum(m.body_mass[b] for b in ids.finger_bodies))
+        mass[F["butter"]] = float(m.body_subtreemass[ids.butter_body])
+        mass[F["meatball"]] = float(m.body_subtreemass[ids.meatball_body])
+        mass[F["pot"]] = float(m.body_subtreemass[ids.pot_body])
+        mass[F["switch"]] = float(m.body_mass[m.body("switch/rocker").id])
+        self._min_force = FORCE_FRACTION * mass * g  # (N,) [N]
+        self._shift = np.arange(N, dtype=np.int64)
+        self._bit = (1 << self._shift).astype(np.int64)
+        self._diag = np.eye(N, dtype=bool)
+        self._pose_bodies = np.array(
+            [
+                ids.hand_body,
+                ids.hand_body,
+                ids.butter_body,
+                ids.meatball_body,
+                ids.pot_body,
+                ids.stove_body,
+                ids.switch_body,
+            ]
+        )
+        self._fingers = (int(ids.finger_qpos[0]), int(ids.finger_qpos[1]))
+
+    # ------------------------------------------------------------------ per-step measurement
+    def _poses(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        d, ids = self.sim.data, self.sim.ids
+        pos = d.xpos[self._pose_bodies]  # (N, 3) copies; rows 0, 1 (eef, gripper) replaced by the tool
+        mat = d.xmat[self._pose_bodies]
+        pos[:2] = d.site_xpos[ids.tcp_site]
+        mat[:2] = d.site_xmat[ids.tcp_site]
+        st = self.sim.state
+        q = d.qpos
+        scalars = np.array(
+            [
+                q[self._fingers[0]] + q[self._fingers[1]],
+                q[ids.switch_qpos],
+                st.butter_melt,
+                st.meatball_cook,
+                st.heat,
+            ]
+        )
+        return pos, mat, scalars
+
+    def begin(self) -> None:
+        """Start a transition at the current simulation state."""
+        self._edges[:] = False
+        self._moved_any[:] = False
+        self._prev = self._poses()
+        self._prev_state = self.sim.state
+        self._prev_time = float(self.sim.data.time)
+
+    def observe(self) -> None:
+        """Call after each `sim.step` of the transition (the contacts are those of the state reached)."""
+        if self._prev is None:
+            self.begin()
+            return
+        pos, mat, sc = self._poses()
+        ppos, pmat, psc = self._prev
+        dpos = np.sqrt(((pos - ppos) ** 2).sum(axis=1))
+        # rotation angle between consecutive orientations, from the trace of R_prev^T R
+        tr = np.einsum("ij,ij->i", pmat, mat)
+        drot = np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0))
+        dt = max(float(self.sim.data.time) - self._prev_time, 1e-9)
+        moved = (dpos > MOVE_SPEED * dt) | (drot > TURN_SPEED * dt)
+        moved[F["gripper"]] = abs(sc[0] - psc[0]) > SCALAR_RATE * dt
+        moved[F["switch"]] |= abs(sc[1] - psc[1]) > SCALAR_RATE * dt
+        self._moved_any |= moved
+
+        d = self.sim.data
+        if d.ncon:
+            self._contact_edges(moved)
+        if self._weld is not None and d.eq_active[self._weld] and moved[F["butter"]]:
+            self._edges[F["butter"], F["pot"]] = True
+
+        st, pst = self.sim.state, self._prev_state
+        if pst is not None:
+            if st.stove_on != pst.stove_on or abs(st.heat - pst.heat) > CHANGE_EPS:
+                self._edges[F["stove"], F["switch"]] = True
+            if st.butter_melt > pst.butter_melt:
+                self._edges[F["butter"], [F["pot"], F["stove"], F["switch"]]] = True
+            if st.meatball_cook > pst.meatball_cook or st.meatball_status != pst.meatball_status:
+                self._edges[F["meatball"], [F["butter"], F["pot"], F["stove"], F["switch"]]] = True
+        self._prev = (pos, mat, sc)
+        self._prev_state = st
+        self._prev_time = float(d.time)
+
+    def _contact_edges(self, moved: np.ndarray) -> None:
+        d = self.sim.data
+        ncon = d.ncon
+        geoms = d.contact.geom[:ncon]
+        m1, m2 = self._mask[geoms[:, 0]], self._mask[geoms[:, 1]]
+        moved_bits = int(np.dot(moved, self._bit))
+        # Only contacts between two factors, one of which moved, can make an edge.
+        keep = np.flatnonzero((m1 != 0) & (m2 != 0) & (m1 != m2) & (((m1 | m2) & moved_bits) != 0))
+        if not len(keep):
+            return
+        adr = d.contact.efc_address[keep]
+        dim = d.contact.dim[keep]
+        keep, adr, dim = keep[adr >= 0], adr[adr >= 0], dim[adr >= 0]
+        if not len(keep):
+            return
+        # Elliptic cones: the first efc rows of a contact are its normal and tangent forces, in the contact
+        # frame (rows: normal from geom1 to geom2, tangent, tangent), acting on geom2.
+        ef = d.efc_force
+        local = np.zeros((len(keep), 3))
+        local[:, 0] = ef[adr]
+        has_t = dim >= 3
+        local[has_t, 1] = ef[adr[has_t] + 1]
+        local[has_t, 2] = ef[adr[has_t] + 2]
+        on_2 = np.einsum("ij,ijk->ik", local, d.contact.frame[keep].reshape(-1, 3, 3))  # (k, 3) world
+        A = (m1[keep, None] >> self._shift) & 1  # (k, N) factors of geom1
+        B = (m2[keep, None] >> self._shift) & 1
+        # force[c, p]: net force on factor c from factor p (geom2's side gets +on_2, geom1's side -on_2)
+        force = np.einsum("ic,ip,ik->cpk", B, A, on_2) - np.einsum("ic,ip,ik->cpk", A, B, on_2)
+        pushed = np.linalg.norm(force, axis=2) > self._min_force[:, None]
+        pushed[self._diag] = False
+        self._edges[:, :N] |= pushed & moved[:, None]
+        gr = F["gripper"]
+        if moved[gr]:
+            touch = (B[:, gr] @ A + A[:, gr] @ B) > 0  # factors touching the fingers
+            touch[gr] = False
+            self._edges[gr, :N] |= touch
+
+    # ------------------------------------------------------------------ the result
+    def matrix(self, targets: Iterable[str] = ()) -> np.ndarray:
+        """(N, N + 1) bool: child x (parent factors, action). `targets`: factors the skill's motion read."""
+        e = self._edges.copy()
+        if self._moved_any[F["eef"]]:
+            e[F["eef"], ACTION] = True
+            for t in targets:
+                e[F["eef"], F[t]] = True
+        if self._moved_any[F["gripper"]]:
+            e[F["gripper"], ACTION] = True
+        np.fill_diagonal(e[:, :N], False)
+        return e
+
+
+def variable_level(
+    factor_matrix: np.ndarray,
+    spec: FactorSpec,
+    obs_before: np.ndarray,
+    obs_after: np.ndarray,
+    tol: float = 1e-6,
+) -> np.ndarray:
+    """(D, D + 1) bool: each changed variable of a child factor <- every variable of its parent factors.
+
+    obs_before, obs_after: flat observations (D,) per `spec`; the last column is the action.
+    """
+    D = spec.flat_size
+    fidx = spec.variable_factor_index
+    changed = np.abs(np.asarray(obs_after, float) - np.asarray(obs_before, float)) > tol
+    out = np.zeros((D, D + 1), dtype=bool)
+    for child in range(D):
+        if not changed[child]:
+            continue
+        row = factor_matrix[fidx[child]]
+        out[child, :D] = row[fidx]
+        out[child, D] = row[-1]
+    out[np.arange(D), np.arange(D)] = False
+    return out

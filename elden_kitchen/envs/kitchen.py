@@ -1,0 +1,417 @@
+"""Kitchen-v0 and KitchenLowLevel-v0: the Gymnasium environments over the kitchen's factored state."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from ..cooking import CookingParams
+from ..dependencies import DependencyTracker, variable_level
+from ..errors import ConfigError, InvalidActionError, PhysicsError
+from ..layout import LayoutParams
+from ..observation import FACTORS, kitchen_factor_spec, observe
+from ..sim import KitchenSim
+from ..task import STAGES, Predicates, normalized_stage
+
+_RENDER_CAMERAS = ("overview", "front", "stove/stove_close")
+
+
+@dataclass(frozen=True)
+class KitchenEnvConfig:
+    """Arguments of both kitchen envs (pass them as keywords to `gymnasium.make`).
+
+    cooking: timings and thresholds of the cooking state machines
+    layout: where initial poses may be placed
+    end_on_failure: end the episode (terminated) when the meatball is overcooked; by default the
+        episode goes on, unsolvable, as in the paper
+    variable_level: also put the variable-level dependency matrix in `info["local_dependencies_variables"]`
+    render_size: (height, width) of `render()` frames [px]
+    render_camera: camera of `render()`: "overview", "front" or "stove/stove_close"
+    """
+
+    cooking: CookingParams | None = None
+    layout: LayoutParams | None = None
+    end_on_failure: bool = False
+    variable_level: bool = False
+    render_size: tuple[int, int] = (240, 320)
+    render_camera: str = "overview"
+
+    def __post_init__(self) -> None:
+        h, w = self.render_size
+        if not (16 <= h <= 960 and 16 <= w <= 1280):
+            raise ConfigError(
+                f"render_size must be (height, width) within (16..960, 16..1280), got {self.render_size}"
+            )
+        if self.render_camera not in _RENDER_CAMERAS:
+            raise ConfigError(
+                f"render_camera must be one of {', '.join(_RENDER_CAMERAS)}, got {self.render_camera!r}"
+            )
+
+    @classmethod
+    def from_kwargs(cls, env: str, kwargs: dict[str, Any], extra: tuple[str, ...] = ()) -> KitchenEnvConfig:
+        valid = [f.name for f in fields(cls)] + list(extra)
+        unknown = sorted(set(kwargs) - set(valid))
+        if unknown:
+            raise ConfigError(
+                f"{env}: unknown argument(s) {', '.join(unknown)}; valid arguments: {', '.join(valid)}"
+            )
+        return cls(**{k: v for k, v in kwargs.items() if k not in extra})
+
+
+class _KitchenBase(gym.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
+
+    def __init__(self, render_mode: str | None, config: KitchenEnvConfig, spec_kwargs: dict[str, int]):
+        if render_mode not in (None, "rgb_array"):
+            raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.config = config
+        self.sim = KitchenSim(cooking=config.cooking, layout_params=config.layout)
+        self.factor_spec = kitchen_factor_spec(**spec_kwargs)
+        self.observation_space = self.factor_spec.observation_space()
+        self._low = {f.name: f.low.astype(np.float32) for f in self.factor_spec.factors}
+        self._high = {f.name: f.high.astype(np.float32) for f in self.factor_spec.factors}
+        self._tracker = DependencyTracker(self.sim)
+        self.sim.step_callbacks.append(self._tracker.observe)
+        self.control_callbacks: list = []
+        """Called after every control step (a `sim.step` call); e.g. the rerun recorder."""
+        self.sim.step_callbacks.append(self._control_step)
+        self._renderer: Any = None  # a FrameRenderer, made on the first render()
+        self._broken = True  # until the first reset
+        self._last_obs: dict[str, np.ndarray] | None = None
+
+    @property
+    def model(self):
+        """The simulation's MjModel (read-only for users: the env edits it at reset and when butter melts)."""
+        return self.sim.model
+
+    @property
+    def data(self):
+        """The simulation's MjData (read-only for users)."""
+        return self.sim.data
+
+    # ------------------------------------------------------------------ helpers
+    def _control_step(self) -> None:
+        for cb in self.control_callbacks:
+            cb()
+
+    def _observe(self, fresh: bool = False) -> dict[str, np.ndarray]:
+        obs = observe(self.sim, None if fresh else self._last_obs)
+        return {k: np.clip(v, self._low[k], self._high[k]) for k, v in obs.items()}
+
+    def _reset_sim(self, seed: int | None) -> None:
+        super().reset(seed=seed)
+        layout_seed = int(self.np_random.integers(2**31 - 1))
+        self.sim.reset(layout_seed)
+        self._broken = False
+
+    def _info(
+        self, pred: Predicates, deps: np.ndarray, obs_before: np.ndarray, obs_after: np.ndarray
+    ) -> dict:
+        success = bool(pred.success)
+        info: dict[str, Any] = {
+            "stages": pred.stages(),
+            "normalized_stage": float(normalized_stage(pred)),
+            "success": success,
+            "failure": bool(pred.failed),
+            "reward_terms": {"success": 1.0 if success else 0.0},
+            "local_dependencies": deps,
+            "sim_time": float(self.sim.time),
+        }
+        if self.config.variable_level:
+            info["local_dependencies_variables"] = variable_level(
+                deps, self.factor_spec, obs_before, obs_after
+            )
+        return info
+
+    def _reset_info(self, obs: dict[str, np.ndarray]) -> dict:
+        """The info of `reset`: no transition yet, so the dependency matrices are all False."""
+        n, flat = len(FACTORS), self.factor_spec.flatten(obs)
+        return self._info(self.sim.predicates, np.zeros((n, n + 1), dtype=bool), flat, flat)
+
+    def _physics_error(self, err: PhysicsError, obs_before: dict[str, np.ndarray]) -> tuple:
+        self._broken = True
+        n = len(FACTORS)
+        info = {
+            "physics_error": str(err),
+            "stages": {s: False for s in STAGES},
+            "normalized_stage": 0.0,
+            "success": False,
+            "failure": True,
+            "reward_terms": {"success": 0.0},
+            "local_dependencies": np.zeros((n, n + 1), dtype=bool),
+        }
+        return {k: v.copy() for k, v in obs_before.items()}, 0.0, True, False, info
+
+    def _check_ready(self) -> None:
+        if self._broken:
+            raise ConfigError("call reset() first: the episode has not started or ended with a physics error")
+
+    # ------------------------------------------------------------------ rendering
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        from ..render import FrameRenderer
+
+        if self._renderer is None:
+            h, w = self.config.render_size
+            self._renderer = FrameRenderer(self.sim.model, h, w)
+        return self._renderer.render(self.sim.data, self.config.render_camera)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+class KitchenEnv(_KitchenBase):
+    """Kitchen-v0: cook a meatball in melted butter with a 7-DoF arm, one hard-coded skill per step.
+
+    A Panda-kinematics arm with a two-finger gripper stands at a counter with a stove, a rocker switch,
+    a pot, a pat of butter and a meatball. All physics is real (contacts, friction grasps, position
+    servos); each action runs a closed-loop skill through mink IK until it succeeds, is blocked or
+    times out. Cooking follows simulated time (`CookingParams`).
+
+    ## Action space: `Discrete(9)`
+
+    | action | skill              | what it does                                                     |
+    |--------|--------------------|------------------------------------------------------------------|
+    | 0      | move_to_butter     | hand to the butter (empty hand only)                             |
+    | 1      | move_to_meatball   | hand to the meatball (empty hand only)                           |
+    | 2      | move_to_pot        | above the pot; carrying butter/meatball: brings it above the pot |
+    | 3      | move_to_pot_handle | hand to the pot's handle (empty hand only)                       |
+    | 4      | move_to_stove      | above the burner; carrying the pot: brings it above the burner   |
+    | 5      | move_to_switch     | hand above the switch's raised end (empty hand only)             |
+    | 6      | grasp              | close on the nearest object within reach; fails fast otherwise   |
+    | 7      | drop               | lower the held object, release, retreat; empty hand: a short wait |
+    | 8      | toggle             | press the switch's raised end; only with the hand above it       |
+
+    A skill whose precondition fails (or whose IK has no solution) is a failed skill: it only dwells
+    briefly, so repeating one is a way to wait. `info["skill"]` says what happened and why.
+
+    ## Observation space: `Dict` keyed by factor (float32 `Box` each; categorical variables hold the
+    class index)
+
+    | factor   | variables                                                        |
+    |----------|------------------------------------------------------------------|
+    | eef      | pos (3) [m], quat (4) wxyz, sign continuous along the episode    |
+    | gripper  | opening (1) [m], 0 to 0.08                                       |
+    | butter   | pos (3) [m], quat (4), melt (1) in [0, 1]                        |
+    | meatball | pos (3) [m], cook (1) in [0, 1], status: 0 raw, 1 cooked, 2 overcooked |
+    | pot      | pos (3) [m], quat (4)                                            |
+    | stove    | pos (3) [m], on: 0/1, heat (1) in [0, 1]                         |
+    | switch   | pos (3) [m], angle (1) [rad] in [-0.3, 0.3], off at negative angles |
+
+    Positions are world coordinates [m], each axis clipped to [-1.5, 2.0] (the room around the counter). `env.unwrapped.factor_spec` describes all of it
+    (names, slices, units, kinds, class counts).
+
+    ## Reward
+    Sparse: 1 on the step that reaches success (meatball in the pot, cooked, stove off), else 0.
+    `info["reward_terms"]` holds the terms; the reward is their sum.
+
+    ## Starting state
+    `reset(seed=s)` draws a collision-free, reachable layout from the seeded generator (the same seed
+    gives the same episode bit for bit): stove, switch, pot (random yaw), butter and meatball on the
+    counter; arm at home with the gripper open; switch off; butter solid, meatball raw.
+
+    ## Episode end
+    Terminated on success (or on overcooking when `end_on_failure=True`, or on a physics error);
+    truncated after 100 skills by the registered `TimeLimit`. An overcooked meatball makes the episode
+    unsolvable; it goes on by default, as in the paper.
+
+    ## Info (every step)
+    `skill` (name, success, reason, sim_time, control_steps), `stages` (the seven stage predicates),
+    `normalized_stage` in [0, 1], `success`, `failure`, `reward_terms`, `sim_time` [s], and
+    `local_dependencies`: bool (7, 8), child factor x (parent factors, action last), derived from the
+    simulation during the skill (see `elden_kitchen.dependencies`): contact between factors' bodies
+    while the child moves (the fingers count as eef and gripper), the melted butter's weld to the pot,
+    the action driving eef and gripper when they move, the factor a skill's motion targets
+    (`eef <- butter` for move_to_butter), and the cooking state machines (melt <- pot, stove, switch;
+    cook <- butter, pot, stove, switch; stove <- switch). Self edges are False. With
+    `variable_level=True`, `local_dependencies_variables` (D, D + 1) too. After a MuJoCo instability
+    the episode ends with `info["physics_error"]`; `reset()` starts cleanly.
+
+    ## Arguments
+    See `KitchenEnvConfig`: `cooking`, `layout`, `end_on_failure`, `variable_level`, `render_size`,
+    `render_camera`; and `render_mode=None | "rgb_array"`. Unknown keywords raise `ConfigError`
+    naming the valid ones.
+
+    ## Version history
+    - v0: first release.
+    """
+
+    def __init__(self, render_mode: str | None = None, **kwargs: Any):
+        from ..kitchen_skills import SKILL_NAMES, KitchenSkills
+
+        config = KitchenEnvConfig.from_kwargs("Kitchen-v0", kwargs)
+        super().__init__(render_mode, config, {"n_actions": len(SKILL_NAMES)})
+        self.skill_names = SKILL_NAMES
+        self.n_actions = len(SKILL_NAMES)
+        self.action_space = spaces.Discrete(self.n_actions)
+        self.skills = KitchenSkills(self.sim)
+
+    def make_scripted_policy(self):
+        """The oracle (`elden_kitchen.policy.ScriptedPolicy`) bound to this env's simulation:
+        `policy(obs) -> skill index`; call `policy.reset()` after each `env.reset()`."""
+        from ..policy import ScriptedPolicy
+
+        return ScriptedPolicy(self.sim, self.skills)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        self._reset_sim(seed)
+        obs = self._observe(fresh=True)
+        self._last_obs = obs
+        return obs, self._reset_info(obs)
+
+    def _action(self, action: Any) -> int:
+        a = np.asarray(action)
+        if a.shape not in ((), (1,)) or not np.issubdtype(a.dtype, np.integer):
+            if (
+                a.shape in ((), (1,))
+                and np.issubdtype(a.dtype, np.floating)
+                and float(a.reshape(())) == int(a.reshape(()))
+            ):
+                a = a.astype(np.int64)
+            else:
+                raise InvalidActionError(
+                    f"Kitchen-v0 takes one integer skill index in [0, {self.n_actions - 1}], got {action!r}; "
+                    f"skills: {', '.join(f'{i} {n}' for i, n in enumerate(self.skill_names))}"
+                )
+        i = int(a.reshape(()))
+        if not 0 <= i < self.n_actions:
+            raise InvalidActionError(
+                f"skill index {i} is outside [0, {self.n_actions - 1}]; "
+                f"skills: {', '.join(f'{k} {n}' for k, n in enumerate(self.skill_names))}"
+            )
+        return i
+
+    def _targets(self, index: int, held_before: str | None, held_after: str | None) -> tuple[str, ...]:
+        from ..kitchen_skills import GRASP, MOVE_TARGETS, TOGGLE
+
+        if index in MOVE_TARGETS:
+            t = MOVE_TARGETS[index]
+            return ("pot",) if t == "pot_handle" else (t,)
+        if index == GRASP:
+            return (held_after,) if held_after else ()
+        if index == TOGGLE:
+            return ("switch",)
+        return ()
+
+    def step(self, action: Any):
+        index = self._action(action)
+        self._check_ready()
+        assert self._last_obs is not None
+        obs_before = self._last_obs
+        flat_before = self.factor_spec.flatten(obs_before)
+        held_before = self.skills.held()
+        self._tracker.begin()
+        try:
+            result = self.skills.run(index)
+        except PhysicsError as err:
+            return self._physics_error(err, obs_before)
+        obs = self._observe()
+        if not all(np.isfinite(v).all() for v in obs.values()):
+            return self._physics_error(PhysicsError("non-finite state after the skill"), obs_before)
+        deps = self._tracker.matrix(self._targets(index, held_before, self.skills.held()))
+        pred = self.sim.predicates
+        info = self._info(pred, deps, flat_before, self.factor_spec.flatten(obs))
+        info["skill"] = {
+            "name": self.skill_names[index],
+            "success": bool(result.success),
+            "reason": result.reason,
+            "sim_time": float(result.sim_time),
+            "control_steps": int(result.control_steps),
+        }
+        info["skill_result"] = f"{'ok' if result.success else 'failed'}: {result.reason}"
+        reward = float(sum(info["reward_terms"].values()))
+        terminated = bool(pred.success or (self.config.end_on_failure and pred.failed))
+        self._last_obs = obs
+        return obs, reward, terminated, False, info
+
+
+class KitchenLowLevelEnv(_KitchenBase):
+    """KitchenLowLevel-v0: the same kitchen, state and task, with continuous control at the control rate.
+
+    ## Action space: `Box(-1, 1, (4,), float32)`
+    (vx, vy, vz) the tool-centre velocity as a fraction of `max_speed` [m/s] (world frame), and the
+    gripper command: -1 closes fully, +1 opens fully (the finger opening follows linearly). The tool
+    stays pointing down with its heading fixed; each step runs one mink IK step and `substeps`
+    physics steps (the skills' control period). NaN or infinite actions raise `InvalidActionError`;
+    finite values outside [-1, 1] are clipped, as Gymnasium's `Box` convention expects.
+
+    ## Observation, reward, starting state, info
+    As Kitchen-v0 (same factor spec, sparse reward 1 on success, seeded layouts); `info` has no `skill`.
+    `local_dependencies` cover one control step.
+
+    ## Episode end
+    Terminated on success (or overcooking with `end_on_failure=True`, or a physics error); truncated
+    after 2000 control steps (80 s simulated) by the registered `TimeLimit`.
+
+    ## Arguments
+    Those of Kitchen-v0 plus `max_speed` (default 0.25 m/s).
+
+    ## Version history
+    - v0: first release.
+    """
+
+    def __init__(self, render_mode: str | None = None, max_speed: float = 0.25, **kwargs: Any):
+        from ..kitchen_skills import KitchenSkills
+
+        config = KitchenEnvConfig.from_kwargs("KitchenLowLevel-v0", kwargs)
+        if not (math.isfinite(max_speed) and 0 < max_speed <= 1.0):
+            raise ConfigError(f"max_speed must be in (0, 1] m/s, got {max_speed}")
+        super().__init__(render_mode, config, {"action_size": 4})
+        self.max_speed = float(max_speed)
+        self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
+        self.skills = KitchenSkills(self.sim)
+        self._yaw = 0.0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        self._reset_sim(seed)
+        c = self.skills.controller
+        c.begin()
+        self._yaw = c.tool_yaw()
+        self._target = c.tool_pose()[0]
+        obs = self._observe(fresh=True)
+        self._last_obs = obs
+        return obs, self._reset_info(obs)
+
+    def step(self, action: Any):
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.shape != (4,):
+            raise InvalidActionError(
+                f"KitchenLowLevel-v0 takes 4 numbers (vx, vy, vz, gripper), got shape {a.shape}"
+            )
+        if not np.isfinite(a).all():
+            raise InvalidActionError(f"KitchenLowLevel-v0 action must be finite, got {a.tolist()}")
+        self._check_ready()
+        assert self._last_obs is not None
+        a = np.clip(a, -1.0, 1.0)
+        obs_before = self._last_obs
+        flat_before = self.factor_spec.flatten(obs_before)
+        c = self.skills.controller
+        self._tracker.begin()
+        lo, hi = c.arm.gripper_range
+        try:
+            # Integrate the commanded velocity on the target, kept within a step of the reference so a
+            # blocked hand does not wind up a far target.
+            ref = c.reference_position()
+            self._target = ref + np.clip(self._target - ref, -0.02, 0.02) + a[:3] * self.max_speed * c.dt
+            c.track(self._target, self._yaw, lo + (a[3] + 1.0) / 2.0 * (hi - lo))
+        except PhysicsError as err:
+            return self._physics_error(err, obs_before)
+        obs = self._observe()
+        if not all(np.isfinite(v).all() for v in obs.values()):
+            return self._physics_error(PhysicsError("non-finite state after the step"), obs_before)
+        deps = self._tracker.matrix()
+        pred = self.sim.predicates
+        info = self._info(pred, deps, flat_before, self.factor_spec.flatten(obs))
+        reward = float(sum(info["reward_terms"].values()))
+        terminated = bool(pred.success or (self.config.end_on_failure and pred.failed))
+        self._last_obs = obs
+        return obs, reward, terminated, False, info

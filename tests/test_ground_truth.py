@@ -1,0 +1,134 @@
+"""Ground-truth local dependencies checked by counterfactual re-simulation.
+
+For sampled transitions (scripted and random skills): restore the pre-step state, shift one free object
+(butter, meatball or pot) a few centimetres on the counter where that is physically valid (resting
+on the counter, not held, touching nothing else), re-run the same skill, and compare every other
+factor's next value with the factual one. A claimed non-parent must leave the child unchanged (within
+a tolerance); a claimed parent should change it on most samples.
+"""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import elden_kitchen  # noqa: F401
+from elden_kitchen.scene import COUNTER_TOP_Z
+
+MOVABLE = ("butter", "meatball", "pot")
+REST_Z = {"butter": 0.015, "meatball": 0.02, "pot": 0.0}
+SHIFT = 0.04  # [m]
+
+
+def _changed(spec, child, a, b) -> bool:
+    """Whether factor `child` differs between two observations beyond per-variable tolerances."""
+    f = spec.factor(child)
+    for v in f.variables:
+        x, y = a[child][f.variable_slice(v.name)], b[child][f.variable_slice(v.name)]
+        tol = {"m": 4e-3, "rad": 0.02, "class": 0.5}.get(v.unit, 0.01)
+        if v.name == "quat":
+            d = 1 - abs(float(np.dot(x, y)))
+            if d > 1e-3:
+                return True
+        elif np.abs(x - y).max() > tol:
+            return True
+    return False
+
+
+def _valid_shift(env, name, rng):
+    """Shift `name` by SHIFT in a random direction if it rests alone on the counter; else None."""
+    sim = env.sim
+    if env.skills.held() == name:
+        return None
+    pos, quat = sim.object_pose(name)
+    if abs(pos[2] - (COUNTER_TOP_Z + REST_Z[name])) > 3e-3:
+        return None  # in the pot, on the stove or in the air
+    m, d = sim.model, sim.data
+    body = {"butter": sim.ids.butter_body, "meatball": sim.ids.meatball_body, "pot": sim.ids.pot_body}[name]
+    for _ in range(4):
+        ang = rng.uniform(0, 2 * np.pi)
+        new = pos + SHIFT * np.array([np.cos(ang), np.sin(ang), 0.0])
+        sim.set_object_pose(name, new, quat)
+        ok = True
+        counter = set(sim.ids.counter_geoms)
+        for c in d.contact[: d.ncon]:
+            g1, g2 = int(c.geom1), int(c.geom2)
+            b1, b2 = int(m.body_rootid[m.geom_bodyid[g1]]), int(m.body_rootid[m.geom_bodyid[g2]])
+            if body in (b1, b2) and not ({g1, g2} & counter):
+                ok = False  # touching something other than the counter
+        if ok:
+            return new
+    return None
+
+
+def _agreement(n_transitions, seed=0):
+    env = gym.make("elden_kitchen/Kitchen-v0").unwrapped
+    spec = env.factor_spec
+    names = spec.names
+    rng = np.random.default_rng(seed)
+    policy = env.make_scripted_policy()
+    stats = {"nonparent": [0, 0], "parent": [0, 0]}
+    misses: list[tuple] = []
+    done = 0
+    episode = 0
+    while done < n_transitions:
+        obs, _ = env.reset(seed=seed + episode)
+        policy.reset()
+        episode += 1
+        for _ in range(40):
+            action = policy(obs) if rng.random() > 0.3 else int(rng.integers(9))
+            before = env.sim.get_state()
+            last_obs = {k: v.copy() for k, v in obs.items()}
+            obs, _, term, trunc, info = env.step(action)
+            labels = info["local_dependencies"]
+            after = env.sim.get_state()
+            factual = obs
+            for p in MOVABLE:
+                env.sim.set_state(before)
+                env._last_obs = last_obs
+                if _valid_shift(env, p, rng) is None:
+                    continue
+                cf, *_ = env.step(action)
+                for c in names:
+                    if c == p:
+                        continue
+                    kind = "parent" if labels[names.index(c), names.index(p)] else "nonparent"
+                    changed = _changed(spec, c, factual, cf)
+                    agree = changed if kind == "parent" else not changed
+                    stats[kind][0] += int(agree)
+                    stats[kind][1] += 1
+                    if not agree:
+                        misses.append((env.skill_names[action], c, p, kind))
+            env.sim.set_state(after)
+            env._last_obs = obs
+            done += 1
+            if term or trunc or done >= n_transitions:
+                break
+    rates = {k: (a / n if n else float("nan"), n) for k, (a, n) in stats.items()}
+    return rates, misses
+
+
+def test_labels_agree_with_counterfactual_resimulation():
+    rates, misses = _agreement(40)
+    (np_rate, np_n), (p_rate, p_n) = rates["nonparent"], rates["parent"]
+    assert np_n > 50 and np_rate >= 0.95, (rates, misses[:20])
+    if p_n >= 5:
+        assert p_rate >= 0.5, (rates, misses[:20])
+
+
+@pytest.mark.slow
+def test_labels_agree_with_counterfactual_resimulation_200():
+    rates, misses = _agreement(200, seed=100)
+    print("counterfactual agreement:", rates)
+    assert rates["nonparent"][0] >= 0.95, (rates, misses[:30])
+    assert rates["parent"][0] >= 0.5, (rates, misses[:30])
+
+
+def test_restoring_a_snapshot_repeats_the_skill_exactly():
+    env = gym.make("elden_kitchen/Kitchen-v0").unwrapped
+    obs, _ = env.reset(seed=5)
+    s = env.sim.get_state()
+    a, *_ = env.step(0)
+    env.sim.set_state(s)
+    env._last_obs = obs
+    b, *_ = env.step(0)
+    assert all(np.array_equal(a[k], b[k]) for k in a)
