@@ -1,0 +1,162 @@
+"""The SB3 callback that feeds and trains the dynamics model online and writes the run's metrics.
+
+Per env step (`_on_step`, after the wrapper has scored the transition with the current model): the
+step's transitions (s, a, true s') go into the replay, and with `train_at="step"` the model makes
+`updates_per_step` updates, so the next step's reward comes from the updated model, as in the
+original's interleaved loop. With `train_at="rollout"` the same number of updates runs in one block at
+`_on_rollout_end`, which SB3 calls after the advantages are computed, so it can train the model but
+never change this rollout's rewards. Both make the same updates on the same schedule of data;
+`train_at="step"` keeps the reward fresh and costs the same (see the report in `runlog`'s timing
+columns).
+
+At each rollout's end a row of metrics goes to the CSV log and to SB3's logger (TensorBoard), and
+the progress bar shows the success rate and normalized stage.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import time
+from typing import Any, cast
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+
+from .config import TrainConfig
+from .learner import DynamicsLearner
+from .runlog import CsvLog
+from .vec_env import IntrinsicRewardVecEnv
+
+_PPO_KEYS = {
+    "ppo_policy_loss": "train/policy_gradient_loss",
+    "ppo_value_loss": "train/value_loss",
+    "ppo_entropy_loss": "train/entropy_loss",
+    "ppo_approx_kl": "train/approx_kl",
+    "ppo_clip_fraction": "train/clip_fraction",
+}
+
+
+def _mean(values: list[float]) -> float:
+    v = [x for x in values if not math.isnan(x)]
+    return float(np.mean(v)) if v else math.nan
+
+
+class DynamicsCallback(BaseCallback):
+    """Adds the agent's transitions to the learner's replay, trains it, logs a row per rollout."""
+
+    def __init__(
+        self,
+        config: TrainConfig,
+        wrapper: IntrinsicRewardVecEnv,
+        learner: DynamicsLearner | None,
+        log: CsvLog,
+        progress: Any = None,
+    ):
+        super().__init__(verbose=0)
+        self.config, self.wrapper, self.learner, self.log = config, wrapper, learner, log
+        self.progress = progress
+        self.episodes = 0
+        self.wall_s = 0.0
+        self.last_row: dict[str, Any] = {}
+        self._pending = 0
+        self._ppo: dict[str, float] = {}
+        self._t_rollout = time.perf_counter()
+        self._t_wall = time.perf_counter()
+        self._steps_at_start = 0
+        self._r_int_sum = 0.0
+        self._r_int_n = 0
+        self._seconds0 = {"reward": 0.0, "dynamics": 0.0}
+
+    def _on_rollout_start(self) -> None:
+        values = self.logger.name_to_value
+        self._ppo = {col: float(values[key]) for col, key in _PPO_KEYS.items() if key in values}
+        self._t_rollout = time.perf_counter()
+        self._steps_at_start = self.num_timesteps
+        self._r_int_sum, self._r_int_n = 0.0, 0
+        if self.learner is not None:
+            self._seconds0 = dict(self.learner.seconds)
+
+    def _on_step(self) -> bool:
+        infos = self.locals["infos"]
+        self._r_int_sum += float(sum(i["r_int"] for i in infos))
+        self._r_int_n += len(infos)
+        if self.learner is not None:
+            if self.wrapper.last_transition is None:
+                raise RuntimeError("the env wrapper recorded no transition for this step")
+            self.learner.add(*self.wrapper.last_transition)
+            if self.learner.started:
+                if self.config.train_at == "step":
+                    self.learner.update(self.config.updates_per_step)
+                else:
+                    self._pending += self.config.updates_per_step
+        if self.progress is not None:
+            self.progress.update(len(infos))
+        return True
+
+    def _on_rollout_end(self) -> None:
+        if self.learner is not None and self._pending:
+            self.learner.update(self._pending)
+            self._pending = 0
+        now = time.perf_counter()
+        self.wall_s += now - self._t_wall
+        self._t_wall = now
+        eps = self.wrapper.pop_completed()
+        self.episodes += len(eps)
+        stats = self.wrapper.pop_step_stats()
+        buf = cast(OnPolicyAlgorithm, self.model).rollout_buffer
+        digest = hashlib.blake2b(
+            np.ascontiguousarray(buf.actions).tobytes() + np.ascontiguousarray(buf.rewards).tobytes(),
+            digest_size=8,
+        ).hexdigest()
+        lr = self.learner
+        seconds = lr.seconds if lr is not None else self._seconds0
+        row: dict[str, Any] = {
+            "step": self.num_timesteps,
+            "episodes": self.episodes,
+            "success_rate": _mean([e["success"] for e in eps]),
+            "normalized_stage": _mean([e["normalized_stage"] for e in eps]),
+            "ext_return": _mean([e["ext_return"] for e in eps]),
+            "int_return": _mean([e["int_return"] for e in eps]),
+            "ep_length": _mean([e["length"] for e in eps]),
+            "r_int_mean": self._r_int_sum / self._r_int_n if self._r_int_n else math.nan,
+            "dyn_loss": lr.pop_loss() if lr is not None else math.nan,
+            "dyn_updates": lr.updates if lr is not None else 0,
+            "dyn_skipped": lr.skipped if lr is not None else 0,
+            "replay_size": len(lr.replay) if lr is not None else 0,
+            "graph_density": stats.get("graph_density", math.nan),
+            "graph_disagreement": stats.get("graph_disagreement", math.nan),
+            **{k: self._ppo.get(k, math.nan) for k in _PPO_KEYS},
+            "rollout_digest": digest,
+            "steps_per_s": (self.num_timesteps - self._steps_at_start) / max(now - self._t_rollout, 1e-9),
+            "wall_s": self.wall_s,
+            "reward_s": seconds["reward"] - self._seconds0["reward"],
+            "dynamics_s": seconds["dynamics"] - self._seconds0["dynamics"],
+        }
+        self.log.write(row)
+        self.last_row = row
+        for k, v in row.items():
+            if k not in ("step", "rollout_digest") and not k.startswith("ppo_"):
+                self.logger.record(f"explore/{k}", v)
+        if self.progress is not None:
+            self.progress.set_postfix(
+                success=f"{row['success_rate']:.2f}", stage=f"{row['normalized_stage']:.2f}",
+                r_int=f"{row['r_int_mean']:.3g}", refresh=False,
+            )  # fmt: skip
+
+    def mark_resumed(self) -> None:
+        """Restart the wall clock (time between a checkpoint and a kill is not counted)."""
+        self._t_wall = time.perf_counter()
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "episodes": self.episodes,
+            "wall_s": self.wall_s,
+            "pending": self._pending,
+            "last_row": self.last_row,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.episodes, self.wall_s = int(state["episodes"]), float(state["wall_s"])
+        self._pending, self.last_row = int(state["pending"]), dict(state["last_row"])

@@ -1,0 +1,220 @@
+"""The configuration of an exploration run: env, method, PPO, the online dynamics model, bookkeeping.
+
+One flat frozen dataclass, so the `elden-kitchen train` flags are its fields and `--help` is their
+metadata. Defaults follow the seed's Table 4 where they fit a 2-core CPU; where they differ:
+
+| field | here | Table 4 / original | why |
+|---|---|---|---|
+| `n_envs` x `n_steps` | 8 x 100 | Kitchen 80 x 100, Thawing 20 x 60 | 2 cores step envs one after the other; 800 steps per rollout keeps one Kitchen episode per env per rollout |
+| `gamma` | 0.99 | 1 | SB3 bootstraps time-outs from the value of the last observation (the original treated them as terminal and put the step count in the observation); undiscounted bootstrapping is an infinite sum |
+| `dyn_lr` | 3e-4 | 1e-5 | runs here make 10^3-10^4 dynamics updates, not ~10^6; 1e-5 would leave the model untrained (Table 2's detection rate is 3e-4) |
+| `dyn_width` | 32 | 64 (grid worlds), 128 (Kitchen) | ELDEN's reward needs the ensemble's full input Jacobian for every transition: ~8 ms per transition at width 32, ~17 ms at 64 on one core |
+| `warmup_steps` | 2 000 | 20 000 | scaled with the budget: about 5 % of a 40k-step run |
+| `epsilon` | 0.05 | 3e-4 | our graph differentiates the prediction in standardized units (`agent/graph.py`), not the loss; 0.05 is the detection model's deployed threshold |
+
+Everything else is Table 4 (lr 1e-4, batch 32, clip 0.1, tanh [128, 128], GAE 0.98, intrinsic
+coefficient 1, one dynamics update per policy step, ensemble 5, PER alpha 0.5, mixup Beta(0.1, 0.1)
+on categorical data) or SB3's default (10 epochs, value coefficient 0.5, grad norm 0.5).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from ..errors import AgentConfigError
+
+Method = Literal["elden", "curiosity", "disagreement", "cai", "none"]
+METHODS: tuple[str, ...] = ("elden", "curiosity", "disagreement", "cai", "none")
+
+# Fields that may change when a run resumes: the budget and how it is watched. A new budget also
+# moves the end of the partial-derivative penalty's annealing window (it is a fraction of the run's
+# dynamics updates), so only an unchanged budget resumes bit for bit.
+RESUMABLE_CHANGES = frozenset({"steps", "progress", "resume", "out"})
+
+
+def _help(text: str, **extra: Any) -> dict[str, Any]:
+    return {"help": text, **extra}
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One PPO run with an intrinsic reward, trained headless on CPU (see the module docstring)."""
+
+    # --- the run -------------------------------------------------------------------------------
+    env: str = field(default="", metadata=_help("registered Gymnasium id of a factored env"))
+    method: Method = field(
+        default="elden",
+        metadata=_help(
+            "intrinsic reward: elden (ensemble variance of the binary local dependency graph), curiosity "
+            "(dynamics prediction error), disagreement (ensemble variance of predictions), cai (pCMI of the "
+            "action), none (PPO alone)"
+        ),
+    )
+    seed: int = field(default=0, metadata=_help("seed of PPO, the envs (env i gets seed + i) and the model"))
+    steps: int = field(default=40_000, metadata=_help("total environment steps, over all envs"))
+    out: str = field(default="", metadata=_help("run folder (default: runs/<env name>/<method>/seed<seed>)"))
+    resume: bool = field(default=False, metadata=_help("continue the run in --out from its checkpoint"))
+    checkpoint_every: int = field(
+        default=8_000,
+        metadata=_help("env steps between checkpoints, rounded up to whole rollouts (n_envs x n_steps)"),
+    )
+    progress: bool = field(default=True, metadata=_help("show a progress bar"))
+
+    # --- PPO (stable-baselines3, stock) -------------------------------------------------------
+    n_envs: int = field(default=8, metadata=_help("parallel envs (DummyVecEnv)"))
+    n_steps: int = field(default=100, metadata=_help("steps per env per rollout"))
+    batch_size: int = field(default=32, metadata=_help("PPO minibatch size"))
+    n_epochs: int = field(default=10, metadata=_help("PPO epochs per rollout"))
+    lr: float = field(default=1e-4, metadata=_help("PPO Adam learning rate"))
+    clip_range: float = field(default=0.1, metadata=_help("PPO clip ratio"))
+    gae_lambda: float = field(default=0.98, metadata=_help("GAE lambda"))
+    gamma: float = field(default=0.99, metadata=_help("discount (the original: 1; see the docstring)"))
+    ent_coef: float = field(default=0.0, metadata=_help("entropy bonus coefficient"))
+    net_arch: tuple[int, ...] = field(
+        default=(128, 128), metadata=_help("hidden widths of the policy and value MLPs (tanh)")
+    )
+    policy_obs: Literal["onehot", "raw"] = field(
+        default="onehot",
+        metadata=_help("policy input: categorical variables one-hot (onehot) or as class indices (raw)"),
+    )
+
+    # --- intrinsic reward and the online dynamics model ---------------------------------------
+    intrinsic_coef: float = field(default=1.0, metadata=_help("intrinsic reward coefficient"))
+    warmup_steps: int = field(
+        default=2_000,
+        metadata=_help(
+            "env steps collected before the dynamics model trains; the intrinsic reward is 0 until then"
+        ),
+    )
+    pretrain_updates: int = field(
+        default=100,
+        metadata=_help("dynamics updates on the warm-up data before the first intrinsic reward"),
+    )
+    updates_per_step: int = field(
+        default=1, metadata=_help("dynamics updates per vectorized env step (Table 4: 1)")
+    )
+    train_at: Literal["step", "rollout"] = field(
+        default="step",
+        metadata=_help("when the dynamics updates run: after every env step, or all at each rollout's end"),
+    )
+    dyn_lr: float = field(default=3e-4, metadata=_help("dynamics Adam learning rate"))
+    dyn_batch: int = field(default=32, metadata=_help("transitions per ensemble member per update"))
+    ensemble: int = field(default=5, metadata=_help("ensemble members"))
+    dyn_width: int = field(
+        default=32, metadata=_help("width of the dynamics networks' MLPs and attention (4 heads)")
+    )
+    dyn_lam: float = field(
+        default=1e-3, metadata=_help("partial-derivative penalty after annealing (0: off)")
+    )
+    mixup_alpha: float = field(
+        default=0.1, metadata=_help("mixup Beta(a, a) on all-categorical envs (0: off; never on continuous)")
+    )
+    epsilon: float = field(
+        default=0.05, metadata=_help("threshold on |d prediction / d input| for an edge (elden)")
+    )
+    cai_epsilon: float = field(default=0.1, metadata=_help("pCMI threshold for an edge (cai) [nats]"))
+    per_alpha: float = field(default=0.5, metadata=_help("prioritized replay exponent (0: uniform)"))
+    replay_capacity: int = field(default=100_000, metadata=_help("dynamics replay size [transitions]"))
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise AgentConfigError(f"unknown method {self.method!r}; valid methods: {', '.join(METHODS)}")
+        if self.policy_obs not in ("onehot", "raw"):
+            raise AgentConfigError(f"policy_obs must be 'onehot' or 'raw', got {self.policy_obs!r}")
+        if self.train_at not in ("step", "rollout"):
+            raise AgentConfigError(f"train_at must be 'step' or 'rollout', got {self.train_at!r}")
+        for name in ("steps", "checkpoint_every", "n_envs", "n_steps", "batch_size", "n_epochs",
+                     "updates_per_step", "dyn_batch", "ensemble", "dyn_width", "replay_capacity"):  # fmt: skip
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise AgentConfigError(f"{name} must be an integer >= 1, got {v!r}")
+        for name in ("warmup_steps", "pretrain_updates"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise AgentConfigError(f"{name} must be an integer >= 0, got {v!r}")
+        if self.ensemble < 2 and self.method in ("elden", "disagreement"):
+            raise AgentConfigError(
+                f"method {self.method!r} measures ensemble disagreement and needs ensemble >= 2, got "
+                f"{self.ensemble}"
+            )
+        if self.dyn_width % 4:
+            raise AgentConfigError(
+                f"dyn_width must be a multiple of 4 (4 attention heads), got {self.dyn_width}"
+            )
+        if self.batch_size > self.n_envs * self.n_steps:
+            raise AgentConfigError(
+                f"batch_size {self.batch_size} exceeds the rollout size n_envs x n_steps = "
+                f"{self.n_envs * self.n_steps}; lower batch_size or raise n_steps"
+            )
+        for name in ("lr", "dyn_lr", "clip_range"):
+            v = float(getattr(self, name))
+            if not 0.0 < v < float("inf"):
+                raise AgentConfigError(f"{name} must be finite and > 0, got {v}")
+        for name in ("gae_lambda", "gamma", "per_alpha"):
+            v = float(getattr(self, name))
+            if not 0.0 <= v <= 1.0:
+                raise AgentConfigError(f"{name} must lie in [0, 1], got {v}")
+        for name in ("ent_coef", "intrinsic_coef", "dyn_lam", "mixup_alpha", "epsilon", "cai_epsilon"):
+            v = float(getattr(self, name))
+            if not 0.0 <= v < float("inf"):
+                raise AgentConfigError(f"{name} must be finite and >= 0, got {v}")
+        if not self.net_arch or any(int(w) < 1 for w in self.net_arch):
+            raise AgentConfigError(f"net_arch must be one or more widths >= 1, got {self.net_arch}")
+        object.__setattr__(self, "net_arch", tuple(int(w) for w in self.net_arch))
+
+    # --- derived -----------------------------------------------------------------------------------
+    @property
+    def rollout_size(self) -> int:
+        """Env steps per PPO rollout, over all envs."""
+        return self.n_envs * self.n_steps
+
+    @property
+    def checkpoint_interval(self) -> int:
+        """Env steps between checkpoints: `checkpoint_every` rounded up to whole rollouts."""
+        r = self.rollout_size
+        return -(-self.checkpoint_every // r) * r
+
+    @property
+    def total_steps(self) -> int:
+        """The budget rounded up to whole rollouts (PPO collects whole rollouts)."""
+        r = self.rollout_size
+        return -(-self.steps // r) * r
+
+    @property
+    def uses_model(self) -> bool:
+        return self.method != "none"
+
+    def run_dir(self) -> Path:
+        if self.out:
+            return Path(self.out)
+        name = self.env.split("/")[-1] or "env"
+        return Path("runs") / name / self.method / f"seed{self.seed}"
+
+    def replace(self, **changes: Any) -> TrainConfig:
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2, sort_keys=True)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise AgentConfigError(f"unknown TrainConfig fields {unknown}; valid: {sorted(known)}")
+        kw = dict(d)
+        if "net_arch" in kw:
+            kw["net_arch"] = tuple(kw["net_arch"])
+        return cls(**kw)
+
+    def differences(self, other: TrainConfig, ignore: frozenset[str] = RESUMABLE_CHANGES) -> dict[str, Any]:
+        """{field: (self's value, other's value)} for the fields that differ, except `ignore`d ones."""
+        a, b = self.to_dict(), other.to_dict()
+        return {k: (a[k], b[k]) for k in a if k not in ignore and a[k] != b[k]}

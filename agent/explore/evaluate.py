@@ -1,0 +1,103 @@
+"""Evaluate a trained policy: success rate and normalized stage over N seeded episodes.
+
+Episode k is reset with seed `seed + k`, and the policy's action sampling (unless deterministic) is
+seeded with `seed`, so two evaluations with the same arguments give the same numbers. Actions are
+sampled from the policy by default, as during training (the learning curves); `deterministic=True`
+takes the most likely action. An episode's stage is its largest `info["normalized_stage"]`; a stage
+counts as reached when `info["stages"][name]` held at some step; success when `info["success"]` did.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+
+from ..collect import make_env
+from ..errors import AgentConfigError
+from ..spec import SpecView
+from .checkpoint import load_checkpoint
+from .config import TrainConfig
+from .train import import_modules
+from .vec_env import PolicyObservation
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """episodes: count; success_rate, normalized_stage, ext_return, length: means over episodes;
+    stage_rates: {stage: fraction of episodes that reached it}; step: the checkpoint's env steps"""
+
+    env: str
+    method: str
+    step: int
+    episodes: int
+    success_rate: float
+    normalized_stage: float
+    ext_return: float
+    length: float
+    stage_rates: dict[str, float]
+    per_episode: list[dict[str, float]]
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def evaluate(
+    checkpoint: str | Path,
+    episodes: int = 20,
+    seed: int = 0,
+    deterministic: bool = False,
+    setup_modules: Sequence[str] = (),
+) -> Evaluation:
+    """Run the checkpoint's policy for `episodes` seeded episodes of its env (see the module docstring)."""
+    if episodes < 1:
+        raise AgentConfigError(f"episodes must be >= 1, got {episodes}")
+    import_modules(setup_modules)
+    payload = load_checkpoint(checkpoint)
+    config = TrainConfig.from_dict(payload["config"])
+    spec = SpecView.from_dict(payload["spec"])
+    encoder = PolicyObservation(spec, onehot=config.policy_obs == "onehot")
+    model = PPO.load(io.BytesIO(payload["ppo"]), device="cpu")
+    torch.manual_seed(seed)
+    env = make_env(config.env)
+    rows: list[dict[str, float]] = []
+    reached: dict[str, int] = {}
+    try:
+        for k in range(episodes):
+            obs, info = env.reset(seed=seed + k)
+            done, ret, length, success, stage = False, 0.0, 0, False, math.nan
+            seen: set[str] = set()
+            while not done:
+                action, _ = model.predict(encoder.single(obs), deterministic=deterministic)
+                obs, r, terminated, truncated, info = env.step(action.item() if spec.action_n else action)
+                ret += float(r)
+                length += 1
+                success = success or bool(info.get("success", False))
+                if info.get("normalized_stage") is not None:
+                    stage = float(np.fmax(stage, float(info["normalized_stage"])))
+                seen |= {name for name, v in info.get("stages", {}).items() if v}
+                done = bool(terminated or truncated)
+            for name in info.get("stages", {}):
+                reached[name] = reached.get(name, 0) + (name in seen)
+            rows.append({"seed": seed + k, "success": float(success), "normalized_stage": stage,
+                         "ext_return": ret, "length": float(length)})  # fmt: skip
+    finally:
+        env.close()
+
+    def mean(key: str) -> float:
+        v = [r[key] for r in rows if not math.isnan(r[key])]
+        return float(np.mean(v)) if v else math.nan
+
+    return Evaluation(
+        config.env, config.method, int(payload["num_timesteps"]), episodes, mean("success"),
+        mean("normalized_stage"), mean("ext_return"), mean("length"),
+        {name: n / episodes for name, n in reached.items()}, rows,
+    )  # fmt: skip

@@ -1,0 +1,296 @@
+"""Train stock stable-baselines3 PPO with an intrinsic reward on any factored env, headless on CPU.
+
+    result = train(TrainConfig(env="elden_kitchen/Thawing-v0", method="elden", steps=40_000))
+
+What a run folder holds (`config.run_dir()`):
+
+| file | what |
+|---|---|
+| `config.json` | the run's TrainConfig |
+| `progress.csv` | one row per rollout (columns in `runlog`) |
+| `tb/` | the same metrics and SB3's own, as TensorBoard events |
+| `checkpoint.pt` | the latest checkpoint (every `checkpoint_interval` steps and at the end; see `checkpoint`) |
+| `curves.png` | learning curves, redrawn at every checkpoint |
+| `policy.zip` | the final policy, SB3's format (`PPO.load`) |
+| `dynamics.pt` | the final dynamics ensemble (`EnsembleDynamics.load`), unless method is none |
+| `summary.json` | final metrics, wall time, steps/s |
+
+The PPO loop is SB3's own: `learn` is called once per checkpoint interval with
+`reset_num_timesteps=False`, so PPO continues where it stopped (its learning rate and clip range are
+constants, which chunking cannot change). Resuming (`resume=True`) loads the checkpoint and restores
+every state and RNG, so the resumed run continues exactly as an uninterrupted one would have: same
+rollouts, same rewards, same CSV rows (but the timing columns). At most one checkpoint interval is
+lost. Envs whose objects cannot be pickled resume from a seeded reset instead (a warning says so).
+
+One torch thread per run: on a 2-core machine, parallel runs (a sweep) scale, threads do not.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import io
+import json
+import math
+import os
+import time
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cloudpickle
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from ..collect import make_env
+from ..data import spec_to_dict
+from ..errors import AgentConfigError
+from ..spec import SpecView
+from .callback import DynamicsCallback
+from .checkpoint import capture_rng, load_checkpoint, restore_rng, save_checkpoint
+from .config import TrainConfig
+from .learner import DynamicsLearner
+from .runlog import CsvLog, plot_run
+from .vec_env import IntrinsicRewardVecEnv
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """What a finished `train` call reports.
+
+    steps: env steps done [steps]; wall_s: the run's wall time over all its sessions [s];
+    steps_per_s: this session's throughput; resumed_from: the checkpoint step resumed from, if any
+    """
+
+    out: Path
+    steps: int
+    wall_s: float
+    steps_per_s: float
+    resumed_from: int | None
+    final: dict[str, Any]
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["out"] = str(self.out)
+        return d
+
+
+def import_modules(names: Sequence[str]) -> None:
+    """Import the modules that register the envs (a fresh worker process knows none)."""
+    for name in names:
+        importlib.import_module(name)
+
+
+def make_venv(config: TrainConfig) -> DummyVecEnv:
+    """config.n_envs envs in a DummyVecEnv, each wrapped in SB3's Monitor (extrinsic episode stats)."""
+
+    def factory() -> Any:
+        return Monitor(make_env(config.env))
+
+    venv = DummyVecEnv([factory] * config.n_envs)
+    base = venv.envs[0].unwrapped
+    if not hasattr(base, "factor_spec"):
+        venv.close()
+        raise AgentConfigError(
+            f"env {config.env!r} has no factor_spec; exploration needs a factored env (a Dict observation "
+            "keyed by factor name and env.unwrapped.factor_spec)"
+        )
+    return venv
+
+
+def build_ppo(config: TrainConfig, venv: IntrinsicRewardVecEnv) -> PPO:
+    """Stock SB3 PPO with a MultiInputPolicy: tanh MLPs of config.net_arch for policy and value."""
+    return PPO(
+        "MultiInputPolicy",
+        venv,
+        learning_rate=config.lr,
+        n_steps=config.n_steps,
+        batch_size=config.batch_size,
+        n_epochs=config.n_epochs,
+        gamma=config.gamma,
+        gae_lambda=config.gae_lambda,
+        clip_range=config.clip_range,
+        ent_coef=config.ent_coef,
+        policy_kwargs={"net_arch": list(config.net_arch), "activation_fn": torch.nn.Tanh},
+        seed=config.seed,
+        device="cpu",
+        verbose=0,
+    )
+
+
+def _pickle_envs(venv: DummyVecEnv) -> bytes | None:
+    try:
+        return cloudpickle.dumps(venv.envs)
+    except Exception as e:  # an env holding an unpicklable resource (a renderer, a socket)
+        warnings.warn(
+            f"the envs cannot be pickled ({type(e).__name__}: {e}); checkpoints will resume them from a "
+            "seeded reset instead of mid-episode",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+        return None
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+class Run:
+    """One run's objects, built fresh or from a checkpoint; `train` drives it."""
+
+    def __init__(self, config: TrainConfig):
+        self.config = config
+        self.out = config.run_dir()
+        self.ckpt_path = self.out / "checkpoint.pt"
+        payload = None
+        if self.ckpt_path.exists():
+            if not config.resume:
+                raise AgentConfigError(
+                    f"{self.out} already holds a run (checkpoint.pt); pass resume=True (--resume) to continue "
+                    "it or choose another out folder"
+                )
+            payload = load_checkpoint(self.ckpt_path)
+            saved = TrainConfig.from_dict(payload["config"])
+            diff = saved.differences(config)
+            if diff:
+                lines = "; ".join(f"{k}: checkpoint {a!r}, given {b!r}" for k, (a, b) in diff.items())
+                raise AgentConfigError(
+                    f"cannot resume {self.out}: the config differs from the checkpoint's ({lines}); only "
+                    "steps, progress and out may change"
+                )
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.raw_venv = make_venv(config)
+        spec = self.raw_venv.get_attr("factor_spec", indices=[0])[0]
+        self.spec = SpecView.of(spec)
+        self.spec_dict = spec_to_dict(spec)
+        self.learner = DynamicsLearner(spec, config) if config.uses_model else None
+        self.venv = IntrinsicRewardVecEnv(
+            self.raw_venv, spec, self.learner, config.intrinsic_coef, onehot=config.policy_obs == "onehot"
+        )
+        self.log = CsvLog(self.out / "progress.csv")
+        self.resumed_from: int | None = None
+        if payload is None:
+            self.log.truncate(0)
+            self.model = build_ppo(config, self.venv)
+        else:
+            self.model = PPO.load(io.BytesIO(payload["ppo"]), env=self.venv, device="cpu", force_reset=False)
+        self.model.set_logger(configure(str(self.out / "tb"), ["tensorboard"]))
+        self.callback = DynamicsCallback(config, self.venv, self.learner, self.log)
+        self._envs_picklable = True
+        if payload is not None:
+            self._restore(payload)
+        _atomic_write_text(self.out / "config.json", config.to_json())
+
+    def _restore(self, payload: dict[str, Any]) -> None:
+        step = int(payload["num_timesteps"])
+        self.resumed_from = step
+        self.log.truncate(step)
+        self.venv.load_state_dict(payload["wrapper"])
+        if payload["envs"] is not None:
+            self.raw_venv.envs = cloudpickle.loads(payload["envs"])
+        else:
+            self.raw_venv.seed(self.config.seed + step)
+            self.model._last_obs = self.venv.reset()  # type: ignore[assignment]
+            self.model._last_episode_starts = np.ones(self.config.n_envs, dtype=bool)
+        if self.learner is not None:
+            self.learner.load_state_dict(payload["learner"])
+        self.callback.load_state_dict(payload["callback"])
+        for k, v in payload["logger_values"].items():
+            self.model.logger.record(k, v)
+        restore_rng(payload["rng"])
+        self.callback.mark_resumed()
+
+    def checkpoint(self) -> Path:
+        buf = io.BytesIO()
+        self.model.save(buf)
+        envs = _pickle_envs(self.raw_venv) if self._envs_picklable else None
+        self._envs_picklable = envs is not None
+        payload = {
+            "config": self.config.to_dict(),
+            "spec": self.spec_dict,
+            "num_timesteps": int(self.model.num_timesteps),
+            "ppo": buf.getvalue(),
+            "envs": envs,
+            "wrapper": self.venv.state_dict(),
+            "learner": self.learner.state_dict() if self.learner is not None else None,
+            "callback": self.callback.state_dict(),
+            "logger_values": {
+                k: v for k, v in self.model.logger.name_to_value.items() if k.startswith("train/")
+            },
+            "rng": capture_rng(),
+        }
+        return save_checkpoint(self.ckpt_path, payload)
+
+    def finish(self, steps_per_s: float) -> TrainResult:
+        tmp = self.out / "policy.tmp.zip"
+        self.model.save(tmp)
+        os.replace(tmp, self.out / "policy.zip")
+        if self.learner is not None:
+            self.learner.model.save(self.out / "dynamics.pt")
+        result = TrainResult(
+            self.out, int(self.model.num_timesteps), self.callback.wall_s, steps_per_s, self.resumed_from,
+            self.callback.last_row,
+        )  # fmt: skip
+        summary = {"config": self.config.to_dict(), **result.to_dict()}
+        _atomic_write_text(self.out / "summary.json", json.dumps(summary, indent=2, default=_json_default))
+        return result
+
+    def close(self) -> None:
+        self.venv.close()
+
+
+def _json_default(v: Any) -> Any:
+    if isinstance(v, np.generic):
+        return v.item()
+    return str(v)
+
+
+def train(config: TrainConfig, setup_modules: Sequence[str] = ()) -> TrainResult:
+    """Run (or resume) `config` to `config.total_steps`; checkpoints every `checkpoint_interval`."""
+    if not config.env:
+        raise AgentConfigError("TrainConfig.env is empty; pass a registered Gymnasium id")
+    import_modules(setup_modules)
+    torch.set_num_threads(1)
+    run = Run(config)
+    model, total, interval = run.model, config.total_steps, config.checkpoint_interval
+    bar = None
+    if config.progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(
+            total=total, initial=int(model.num_timesteps), unit="step", dynamic_ncols=True, mininterval=0.5,
+            desc=f"{config.method} seed {config.seed}",
+        )  # fmt: skip
+    run.callback.progress = bar
+    t0, start = time.perf_counter(), int(model.num_timesteps)
+    try:
+        while model.num_timesteps < total:
+            nxt = (model.num_timesteps // interval + 1) * interval
+            model.learn(
+                min(nxt, total) - model.num_timesteps, callback=run.callback, reset_num_timesteps=False,
+                log_interval=1,
+            )  # fmt: skip
+            run.checkpoint()
+            plot_run(
+                run.log.path, run.out / "curves.png", f"{config.env} · {config.method} · seed {config.seed}"
+            )
+        if not run.ckpt_path.exists():
+            run.checkpoint()
+            plot_run(
+                run.log.path, run.out / "curves.png", f"{config.env} · {config.method} · seed {config.seed}"
+            )
+        done = int(model.num_timesteps) - start
+        elapsed = time.perf_counter() - t0
+        return run.finish(done / elapsed if done and elapsed > 0 else math.nan)
+    finally:
+        if bar is not None:
+            bar.close()
+        run.close()

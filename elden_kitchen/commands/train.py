@@ -1,0 +1,84 @@
+"""`elden-kitchen train`: PPO with ELDEN's intrinsic reward (or a baseline), headless on CPU.
+
+    elden-kitchen train --env elden_kitchen/Thawing-v0 --method elden --seed 0 --steps 40000
+    elden-kitchen train --env elden_kitchen/Thawing-v0 --method elden --seed 0 --steps 80000 --resume
+
+Every option is a field of `elden_kitchen.agent.explore.TrainConfig` (its docstring says where the
+defaults differ from the ELDEN paper's Table 4). The run folder (default runs/<env>/<method>/seed<S>)
+gets progress.csv, TensorBoard events in tb/, curves.png, checkpoint.pt every --checkpoint-every
+steps, and at the end policy.zip, dynamics.pt and summary.json.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import ParamSpec, TypeVar
+
+from ..agent.errors import AgentError
+from ..agent.explore.config import TrainConfig
+from ..errors import ConfigError, require
+from ..registration import ENVS
+
+DEFAULT_ENV = "elden_kitchen/Kitchen-v0"
+SETUP_MODULES = ("elden_kitchen",)  # imported by every worker process: registers the envs
+
+P = ParamSpec("P")
+R = TypeVar("R")
+
+
+def check_env(env_id: str) -> None:
+    """A registered Gymnasium id, or ConfigError listing this package's envs."""
+    import gymnasium as gym
+
+    import elden_kitchen  # noqa: F401  (registers the envs)
+
+    if env_id not in gym.registry:
+        valid = ", ".join(e for e in ENVS if e in gym.registry)
+        hint = (
+            "; Kitchen-v0 is not registered in this build yet, pick another" if env_id == DEFAULT_ENV else ""
+        )
+        raise ConfigError(
+            f"unknown env {env_id!r}{hint}; valid envs: {valid} (or any registered factored env)"
+        )
+
+
+def agent_errors_as_config_errors(fn: Callable[P, R]) -> Callable[P, R]:
+    """fn, with the agent layer's errors turned into the CLI's (exit code 2, message kept)."""
+
+    def wrapped(*args: P.args, **kwargs: P.kwargs) -> R:
+        try:
+            return fn(*args, **kwargs)
+        except AgentError as e:
+            raise ConfigError(str(e)) from None
+
+    return wrapped
+
+
+@dataclass(frozen=True)
+class Config(TrainConfig):
+    env: str = field(default=DEFAULT_ENV, metadata={"help": "registered env id (elden_kitchen/...)"})
+
+    def __post_init__(self) -> None:
+        agent_errors_as_config_errors(super().__post_init__)()
+
+    def train_config(self) -> TrainConfig:
+        return TrainConfig.from_dict(self.to_dict())
+
+
+def run(config: Config) -> int:
+    require("stable_baselines3", "agent", "elden-kitchen train")
+    check_env(config.env)
+    from ..agent.explore.train import train
+
+    result = agent_errors_as_config_errors(train)(config.train_config(), SETUP_MODULES)
+    final = result.final
+    print(
+        f"{config.method} on {config.env}, seed {config.seed}: {result.steps} steps in {result.wall_s:.0f} s "
+        f"({result.steps_per_s:.1f} steps/s this session)"
+    )
+    keys = ("success_rate", "normalized_stage", "ext_return", "int_return", "dyn_loss", "graph_density")
+    print(json.dumps({k: final.get(k) for k in keys}))
+    print(f"run folder: {result.out}")
+    return 0

@@ -1,0 +1,183 @@
+"""`elden-kitchen train` / `evaluate`: files written, determinism, kill-and-resume, argument errors."""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from elden_kitchen.agent.explore.checkpoint import load_checkpoint
+from elden_kitchen.agent.explore.runlog import COLUMNS, TIMING_COLUMNS, read_csv
+from elden_kitchen.cli import main
+
+# 2 envs x 16 steps = 32 steps per rollout; 4 rollouts; a checkpoint after each.
+TINY = [
+    "--env", "elden_kitchen/Thawing-v0", "--n-envs", "2", "--n-steps", "16", "--batch-size", "16",
+    "--n-epochs", "2", "--warmup-steps", "32", "--pretrain-updates", "4", "--dyn-width", "8",
+    "--ensemble", "3", "--steps", "128", "--checkpoint-every", "32", "--no-progress",
+]  # fmt: skip
+
+
+def train(out: Path, *extra: str, method: str = "elden", seed: int = 0) -> int:
+    return main(["train", "--method", method, "--seed", str(seed), "--out", str(out), *TINY, *extra])
+
+
+def comparable(rows):
+    """Rows without the timing columns, NaN as None (NaN != NaN would fail any comparison)."""
+    return [
+        {
+            k: None if isinstance(v, float) and math.isnan(v) else v
+            for k, v in r.items()
+            if k not in TIMING_COLUMNS
+        }
+        for r in rows
+    ]
+
+
+def test_tiny_run_writes_checkpoint_logs_and_plot(tmp_path):
+    out = tmp_path / "run"
+    assert train(out) == 0
+    for name in ("config.json", "progress.csv", "checkpoint.pt", "curves.png", "policy.zip", "dynamics.pt",
+                 "summary.json"):  # fmt: skip
+        assert (out / name).is_file(), name
+    assert list((out / "tb").rglob("events.out.tfevents.*"))
+    rows = read_csv(out / "progress.csv")
+    assert [r["step"] for r in rows] == [32, 64, 96, 128]
+    with (out / "progress.csv").open() as f:
+        assert tuple(f.readline().strip().split(",")) == COLUMNS
+    last = rows[-1]
+    assert last["dyn_updates"] > 4 and last["replay_size"] == 128
+    assert 0 <= last["graph_density"] <= 1 and last["r_int_mean"] >= 0
+    assert rows[0]["r_int_mean"] == 0.0  # warm-up: no intrinsic reward in the first rollout
+    assert load_checkpoint(out)["num_timesteps"] == 128
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["steps"] == 128 and summary["config"]["method"] == "elden"
+
+    # evaluate: seeded, repeatable, bounded
+    res = tmp_path / "eval.json"
+    assert main(["evaluate", str(out), "--episodes", "3", "--seed", "5", "--json", "--out", str(res)]) == 0
+    ev = json.loads(res.read_text())
+    assert ev["episodes"] == 3 and ev["step"] == 128 and 0 <= ev["success_rate"] <= 1
+    assert [e["seed"] for e in ev["per_episode"]] == [5, 6, 7]
+    assert set(ev["stage_rates"]) == {"fridge_open", "fish_out", "fish_thawed"}
+    res2 = tmp_path / "eval2.json"
+    main(
+        [
+            "evaluate",
+            str(out / "checkpoint.pt"),
+            "--episodes",
+            "3",
+            "--seed",
+            "5",
+            "--json",
+            "--out",
+            str(res2),
+        ]
+    )
+    assert json.loads(res2.read_text())["per_episode"] == ev["per_episode"]
+
+    # a second run in the same folder needs --resume; resuming a finished run changes nothing
+    assert train(out) == 2
+    assert train(out, "--resume") == 0
+    assert comparable(read_csv(out / "progress.csv")) == comparable(rows)
+
+
+def test_same_seed_gives_identical_rollouts_and_rewards(tmp_path):
+    a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    short = ("--steps", "64")
+    assert train(a, *short, method="curiosity") == 0
+    assert train(b, *short, method="curiosity") == 0
+    assert train(c, *short, method="curiosity", seed=1) == 0
+    ra, rb, rc = (read_csv(p / "progress.csv") for p in (a, b, c))
+    assert comparable(ra) == comparable(rb)
+    assert ra[-1]["r_int_mean"] > 0  # the intrinsic reward took part
+    assert [r["rollout_digest"] for r in ra] != [r["rollout_digest"] for r in rc]
+
+
+def test_killed_run_resumes_exactly_where_it_stopped(tmp_path):
+    ref, killed = tmp_path / "ref", tmp_path / "killed"
+    cmd = [sys.executable, "-m", "elden_kitchen.cli", "train", "--method", "elden", "--seed", "0",
+           "--out", str(killed), *TINY]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env={**os.environ})
+    ckpt = killed / "checkpoint.pt"
+    try:
+        deadline = time.monotonic() + 120
+        while not ckpt.exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert ckpt.exists(), (
+            proc.stderr.read().decode() if proc.poll() is not None else "no checkpoint in 120 s"
+        )
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    stopped_at = load_checkpoint(killed)["num_timesteps"]
+    assert 32 <= stopped_at < 128
+
+    assert train(killed, "--resume") == 0
+    assert train(ref) == 0
+    resumed, full = read_csv(killed / "progress.csv"), read_csv(ref / "progress.csv")
+    assert [r["step"] for r in resumed] == [32, 64, 96, 128]
+    assert comparable(resumed) == comparable(full)  # the rows after the resume point included
+    assert json.loads((killed / "summary.json").read_text())["resumed_from"] == stopped_at
+
+
+def test_bad_arguments_exit_2_with_the_valid_choices(tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["train", "--method", "rnd"])
+    assert e.value.code == 2
+    assert "choose from 'elden', 'curiosity', 'disagreement', 'cai', 'none'" in capsys.readouterr().err
+    assert main(["train", "--env", "elden_kitchen/Nope-v0", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "unknown env 'elden_kitchen/Nope-v0'" in err and "elden_kitchen/Thawing-v0" in err
+    assert main(["train", "--env", "elden_kitchen/Thawing-v0", "--steps", "0"]) == 2
+    assert "steps must be an integer >= 1, got 0" in capsys.readouterr().err
+    assert main(["train", "--env", "elden_kitchen/Thawing-v0", "--batch-size", "900"]) == 2
+    assert "batch_size 900 exceeds the rollout size" in capsys.readouterr().err
+    assert main(["evaluate", str(tmp_path / "missing")]) == 2
+    assert "no checkpoint at" in capsys.readouterr().err
+
+
+def test_resume_with_a_different_config_names_the_differences(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert train(out, "--steps", "32", method="none") == 0
+    assert train(out, "--steps", "32", "--resume", "--lr", "0.001", method="none") == 2
+    err = capsys.readouterr().err
+    assert "lr: checkpoint 0.0001, given 0.001" in err
+
+
+class _UnpicklableThawing:
+    """Thawing with a lock attribute, like an env that holds a renderer: its objects cannot be pickled."""
+
+    def __new__(cls, **kw):
+        import threading
+
+        from elden_kitchen.envs.gridworlds.thawing import ThawingEnv
+
+        env = ThawingEnv(**kw)
+        env._lock = threading.Lock()
+        return env
+
+
+def test_envs_that_cannot_be_pickled_resume_from_a_seeded_reset(tmp_path):
+    import gymnasium as gym
+
+    if "test_explore/Unpicklable-v0" not in gym.registry:
+        gym.register("test_explore/Unpicklable-v0", entry_point=_UnpicklableThawing, max_episode_steps=20)
+    from elden_kitchen.agent.explore.config import TrainConfig
+    from elden_kitchen.agent.explore.train import train as train_fn
+
+    cfg = TrainConfig(env="test_explore/Unpicklable-v0", method="none", n_envs=2, n_steps=16, batch_size=16,
+                      n_epochs=1, steps=32, checkpoint_every=32, out=str(tmp_path / "run"), progress=False)  # fmt: skip
+    with pytest.warns(RuntimeWarning, match="cannot be pickled"):
+        train_fn(cfg)
+    assert load_checkpoint(tmp_path / "run")["envs"] is None
+    with pytest.warns(RuntimeWarning, match="cannot be pickled"):
+        result = train_fn(cfg.replace(steps=96, resume=True))
+    assert result.resumed_from == 32 and result.steps == 96
+    assert [r["step"] for r in read_csv(tmp_path / "run" / "progress.csv")] == [32, 64, 96]
