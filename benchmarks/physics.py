@@ -13,12 +13,12 @@ import time
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-from mujoco import rollout  # noqa: E402
+import mujoco
+import numpy as np
+from mujoco import rollout
 
-from elden_kitchen.layout import apply_layout, sample_layout  # noqa: E402
-from elden_kitchen.scene import build_scene  # noqa: E402
+from elden_kitchen.layout import apply_layout, sample_layout
+from elden_kitchen.scene import build_scene
 
 
 def moving_controls(model, ids, home: np.ndarray, nstep: int) -> np.ndarray:

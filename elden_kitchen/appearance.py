@@ -25,9 +25,7 @@ MEATBALL_CHARRED = (0.07, 0.05, 0.04, 1.0)
 
 def _lerp(a: tuple[float, ...], b: tuple[float, ...], t: float) -> np.ndarray:
     t = min(max(float(t), 0.0), 1.0)
-    return ((1.0 - t) * np.asarray(a, np.float64) + t * np.asarray(b, np.float64)).astype(
-        np.float32
-    )
+    return ((1.0 - t) * np.asarray(a, np.float64) + t * np.asarray(b, np.float64)).astype(np.float32)
 
 
 def burner_rgba(heat: float) -> np.ndarray:

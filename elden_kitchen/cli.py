@@ -22,7 +22,18 @@ from .errors import EldenKitchenError
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("elden_kitchen.commands.demo", "run the scripted policy on a few kitchens and print its skills"),
     "render": ("elden_kitchen.commands.render", "render a randomized scene to PNG and print its summary"),
+    "eval-detection": (
+        "elden_kitchen.commands.eval_detection",
+        "train every local-dependency detector on one dataset and report ROC AUC / F1",
+    ),
+    "record": (
+        "elden_kitchen.commands.record",
+        "run a policy in Kitchen-v0 and write every control step to a rerun .rrd",
+    ),
     "replay": ("elden_kitchen.commands.replay", "open a .rrd recording in the rerun viewer, or summarize it"),
+    "train": ("elden_kitchen.commands.train", "PPO with ELDEN's intrinsic reward or a baseline, on CPU"),
+    "sweep": ("elden_kitchen.commands.sweep", "methods x seeds of train on Ray, and their comparison"),
+    "evaluate": ("elden_kitchen.commands.evaluate", "success rate and stage of a policy, seeded episodes"),
 }
 
 

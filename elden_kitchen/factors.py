@@ -169,7 +169,11 @@ class FactorSpec:
         out = []
         for f in self.factors:
             for v in f.variables:
-                out += [f"{f.name}.{v.name}"] if v.size == 1 else [f"{f.name}.{v.name}[{k}]" for k in range(v.size)]
+                out += (
+                    [f"{f.name}.{v.name}"]
+                    if v.size == 1
+                    else [f"{f.name}.{v.name}[{k}]" for k in range(v.size)]
+                )
         return tuple(out)
 
     @property
@@ -182,7 +186,10 @@ class FactorSpec:
         from gymnasium import spaces
 
         return spaces.Dict(
-            {f.name: spaces.Box(f.low.astype(dtype), f.high.astype(dtype), (f.size,), dtype) for f in self.factors}
+            {
+                f.name: spaces.Box(f.low.astype(dtype), f.high.astype(dtype), (f.size,), dtype)
+                for f in self.factors
+            }
         )
 
     def flatten(self, obs: Mapping[str, np.ndarray]) -> np.ndarray:
@@ -222,7 +229,11 @@ class FactorSpec:
     def to_dict(self) -> dict[str, Any]:
         def var(v: Variable) -> dict[str, Any]:
             return {
-                "name": v.name, "size": v.size, "unit": v.unit, "kind": v.kind, "n_classes": v.n_classes,
+                "name": v.name,
+                "size": v.size,
+                "unit": v.unit,
+                "kind": v.kind,
+                "n_classes": v.n_classes,
                 "low": None if not np.isfinite(v.low) else v.low,
                 "high": None if not np.isfinite(v.high) else v.high,
             }

@@ -181,9 +181,7 @@ def _chain(order_ok: bool):
         nonlocal state
         for _ in range(round(seconds / dt)):
             state = transition(state, facts, dt, params)
-            levels.append(
-                stage_level(evaluate(state, dataclasses.replace(facts, switch_past_on=False)))
-            )
+            levels.append(stage_level(evaluate(state, dataclasses.replace(facts, switch_past_on=False))))
 
     hold(B, 1.0)
     hold(BP, 1.0)
@@ -193,9 +191,7 @@ def _chain(order_ok: bool):
         hold(dataclasses.replace(on, meatball_in_pot=True), params.cook_time + 0.5)
     else:
         hold(dataclasses.replace(on, meatball_in_pot=True), params.melt_time + params.cook_time + 2)
-    hold(
-        Facts(switch_past_off=True, pot_on_burner=True, butter_in_pot=True, meatball_in_pot=True), 1
-    )
+    hold(Facts(switch_past_off=True, pot_on_burner=True, butter_in_pot=True, meatball_in_pot=True), 1)
     return state, levels
 
 
