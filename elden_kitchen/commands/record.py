@@ -10,8 +10,8 @@ leaves a readable file of the finished ones. Replay with `elden-kitchen replay F
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 from pathlib import Path
+from typing import Any
 
 from ..errors import ConfigError
 
