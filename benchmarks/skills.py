@@ -1,14 +1,17 @@
 """What a kitchen skill costs: wall time per skill, IK time per call, control steps, and the ratio of a
 skill's wall time to the physics-only time of the same physics steps.
 
-Runs the scripted policy for a few episodes. For every skill it records each `KitchenSim.step` call
-the controller made (the commands at its start, the ramp target, the number of physics steps), then
-replays the same per-physics-step commands from the skill's start state with bare `mj_step` calls on a
-scratch `MjData` of the same model, in the same run: that is the physics-only time of exactly those
-steps (the commands are precomputed, so the replay costs one `ctrl` write and one `mj_step` per
-physics step, or one `mj_step(nstep=n)` while they are held). The rest of a skill's time splits into
-the IK (timed per call), the simulation wrapper (`KitchenSim.step`: the ramp, facts and cooking, minus
-the replayed physics) and the controller itself.
+Runs the scripted policy for a few episodes, each twice: once bare, for the wall time of every skill,
+then again (the simulation is deterministic: the same skills from the same states) with a probe. For
+every skill the probe records each `KitchenSim.step` call the controller made (the commands at its
+start, the ramp target, the number of physics steps), then replays the same per-physics-step commands
+from the skill's start state with bare `mj_step` calls on a scratch `MjData` of the same model, right
+after the skill: that is the physics-only time of exactly those steps (the commands are precomputed,
+so the replay costs one `ctrl` write and one `mj_step` per physics step, or one `mj_step(nstep=n)`
+while they are held). The ratios use the bare wall time; the probed one (which carries the probe's
+own cost, and a cold cache after each replay) is printed beside them. A probed skill's time splits
+into the IK (timed per call), the simulation wrapper (`KitchenSim.step`: the ramp, facts and cooking,
+minus the replayed physics) and the rest (the controller, the skill's planning, the probe).
 
 Times are this thread's CPU time by default (`--clock cpu`, `time.thread_time`): on a shared machine
 other processes then do not inflate them, and on an idle core they equal wall time (`--clock wall`).
@@ -65,9 +68,12 @@ class _Probe:
             sim_step(n, ctrl)
             self.step_time += clock() - t
 
-        ctl.ik.step = timed(ctl.ik.step)  # type: ignore[method-assign]
-        ctl.ik.step_down = timed(ctl.ik.step_down)  # type: ignore[method-assign]
-        ctl.step_fn = timed_step
+        self._bare = (ctl.ik.step, ctl.ik.step_down, ctl.step_fn)
+        self._timed = (timed(ctl.ik.step), timed(ctl.ik.step_down), timed_step)
+
+    def attach(self, on: bool) -> None:
+        ctl = self.skills.controller
+        ctl.ik.step, ctl.ik.step_down, ctl.step_fn = self._timed if on else self._bare  # type: ignore[method-assign]
 
     def start(self) -> np.ndarray:
         self.commands.clear()
@@ -124,27 +130,43 @@ def main() -> None:
     policy = ScriptedPolicy(sim, skills)
     probe = _Probe(skills)
     scratch = mujoco.MjData(sim.model)
-    rows: dict[str, list[tuple[float, float, float, int, int]]] = defaultdict(list)
+    # Per skill: bare wall, probed wall, physics-only, KitchenSim.step time [s], control and physics steps.
+    rows: dict[str, list[tuple[float, float, float, float, int, int]]] = defaultdict(list)
     episodes = []
     ik_total = 0.0
     for ep in range(args.episodes):
+        # Bare: the wall time of each skill, without the probe's own cost.
+        probe.attach(False)
+        sim.reset(args.seed + ep)
+        policy.reset()
+        actions, walls = [], []
+        for _ in range(args.max_skills):
+            actions.append(policy())
+            t = clock()
+            skills.run(actions[-1])
+            walls.append(clock() - t)
+            if sim.predicates.success or sim.predicates.failed:
+                break
+        # Probed: the same episode again, for the IK and step times, the commands and their replay.
+        probe.attach(True)
         sim.reset(args.seed + ep)
         policy.reset()
         n_skills = 0
-        for _ in range(args.max_skills):
+        for expected, wall in zip(actions, walls):
             action = policy()
+            if action != expected:
+                raise RuntimeError("the probed episode took another course than the bare one")
             state = probe.start()
             n_ik = len(probe.ik_times)
             t = clock()
             result = skills.run(action)
-            wall = clock() - t
+            probed = clock() - t
             ik = float(np.sum(probe.ik_times[n_ik:]))
             ik_total += ik
             physics = probe.replay(state, scratch)
-            rows[SKILL_NAMES[action]].append(
-                (wall, physics, probe.step_time, result.control_steps, result.physics_steps)
-            )
-            rows["(all)"].append((wall, physics, probe.step_time, result.control_steps, result.physics_steps))
+            row = (wall, probed, physics, probe.step_time, result.control_steps, result.physics_steps)
+            rows[SKILL_NAMES[action]].append(row)
+            rows["(all)"].append(row)
             n_skills += 1
             if sim.predicates.success or sim.predicates.failed:
                 break
@@ -167,38 +189,40 @@ def main() -> None:
         f"{'phys ms':>8s} {'ratio':>6s} {'vs sim':>7s}"
     )
     for name in [*SKILL_NAMES, "(all)"]:
-        r = np.array(rows.get(name, []), dtype=float).reshape(-1, 5)
+        r = np.array(rows.get(name, []), dtype=float).reshape(-1, 6)
         if not len(r):
             continue
-        wall, phys, step = r[:, 0], r[:, 1], r[:, 2]
+        sk_wall, sk_phys, sk_step = r[:, 0], r[:, 2], r[:, 3]
         print(
-            f"{name:18s} {len(r):4d} {np.median(wall) * 1e3:8.2f} {np.percentile(wall, 90) * 1e3:7.2f} "
-            f"{np.median(r[:, 3]):8.0f} {np.median(r[:, 4]):8.0f} {np.median(phys) * 1e3:8.2f} "
-            f"{wall.sum() / phys.sum():6.2f} {wall.sum() / step.sum():7.2f}"
+            f"{name:18s} {len(r):4d} {np.median(sk_wall) * 1e3:8.2f} {np.percentile(sk_wall, 90) * 1e3:7.2f} "
+            f"{np.median(r[:, 4]):8.0f} {np.median(r[:, 5]):8.0f} {np.median(sk_phys) * 1e3:8.2f} "
+            f"{sk_wall.sum() / sk_phys.sum():6.2f} {sk_wall.sum() / sk_step.sum():7.2f}"
         )
     r = np.array(rows["(all)"], dtype=float)
-    wall, phys, step = r[:, 0].sum(), r[:, 1].sum(), r[:, 2].sum()
+    wall, probed, phys, step = (float(r[:, i].sum()) for i in range(4))
     ik_calls = np.array(probe.ik_times)
     print(
         f"IK: {np.median(ik_calls) * 1e6:.0f} us per call (median; p90 {np.percentile(ik_calls, 90) * 1e6:.0f} us), "
         f"{len(ik_calls)} calls"
     )
-    n_ctrl = int(r[:, 3].sum())
+    n_ctrl = int(r[:, 4].sum())
     print(
         f"KitchenSim.step calls: {probe.calls / max(n_ctrl, 1):.2f} per control step; "
-        f"{ctl.ik_calls} IK steps, {n_ctrl} control steps"
+        f"{len(ik_calls)} IK steps, {n_ctrl} control steps"
     )
     print(
-        f"where a skill's wall time goes: physics {phys / wall:.0%}, KitchenSim.step overhead "
-        f"{(step - phys) / wall:.0%}, IK {ik_total / wall:.0%}, controller {(wall - step - ik_total) / wall:.0%}"
+        f"where a probed skill's time goes: physics {phys / probed:.0%}, KitchenSim.step overhead "
+        f"{(step - phys) / probed:.0%}, IK {ik_total / probed:.0%}, controller and probe "
+        f"{(probed - step - ik_total) / probed:.0%}"
     )
     print(
-        f"ratio of skill wall time to physics-only time (bare mj_step): {wall / phys:.2f}x overall; "
-        f"to KitchenSim.step time: {wall / step:.2f}x; KitchenSim.step to bare mj_step: {step / phys:.2f}x"
+        f"ratio of skill wall time to physics-only time (bare mj_step): {wall / phys:.2f}x overall "
+        f"({probed / phys:.2f}x probed); to KitchenSim.step time: {wall / step:.2f}x "
+        f"({probed / step:.2f}x probed); KitchenSim.step to bare mj_step: {step / phys:.2f}x"
     )
     print(
         f"median skill {np.median(r[:, 0]) * 1e3:.2f} ms, p90 {np.percentile(r[:, 0], 90) * 1e3:.2f} ms; "
-        f"physics {phys / max(r[:, 4].sum(), 1) * 1e6:.1f} us per step"
+        f"physics {phys / max(r[:, 5].sum(), 1) * 1e6:.1f} us per step"
     )
 
 

@@ -49,6 +49,10 @@ def mujoco_stepper(model: mujoco.MjModel, data: mujoco.MjData) -> StepFn:
                 mujoco.mj_step(model, data, nstep=n)
             return
         target = np.array(ctrl, dtype=float)
+        if target.shape != (model.nu,):
+            raise SkillConfigError(
+                f"ctrl must hold the model's {model.nu} commands, got shape {target.shape}"
+            )
         start = data.ctrl.copy()
         delta = target - start
         for i in range(1, n):

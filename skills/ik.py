@@ -187,7 +187,12 @@ class ArmIK:
         self._target_set = False
         self._frame_stale = False  # the mink FrameTask's target lags `_target`
         self._jac = np.zeros((6, model.nv))
+        self._jac_pos, self._jac_rot = self._jac[:3], self._jac[3:]
+        self._site_xmat = self.cfg.data.site_xmat[self._site_id]  # views, valid for the data's lifetime
+        self._site_xpos = self.cfg.data.site_xpos[self._site_id]
         self._frame_cost = np.asarray(self.frame.cost, dtype=float)
+        self._neg_cost_col = -self._frame_cost[:, None]
+        self._error_scale = -self.frame.gain * self._frame_cost
         self._post_cost = np.asarray(self.posture.cost, dtype=float)
         self._fast = (
             _se3 is not None
@@ -199,7 +204,7 @@ class ArmIK:
         self._post_diag = self._post_cost**2
         self._qpos = self.cfg.data.qpos  # a view, valid for the configuration's lifetime
         self._reach_dt = -1.0
-        self._reach = np.zeros(self._n)
+        self._reach = self._neg_reach = np.zeros(self._n)
 
     def _init_collision_gate(self) -> None:
         # mink culls pairs by bounding spheres; a counter top's is metres wide, so every arm geom would
@@ -262,9 +267,6 @@ class ArmIK:
         outside -= self._gate_half
         np.maximum(outside, 0.0, out=outside)
         return np.flatnonzero(np.einsum("ij,ij->i", outside, outside) <= self._gate_reach2)
-
-    def _collision_possible(self) -> bool:
-        return len(self._collision_candidates()) > 0
 
     def _collision_rows(self, candidates: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """mink `CollisionAvoidanceLimit.compute_qp_inequalities`'s active rows for the candidate
@@ -350,20 +352,17 @@ class ArmIK:
 
     def _frame_residual(self) -> tuple[np.ndarray, np.ndarray, float]:
         """mink `FrameTask.compute_qp_residual`, step by step: (weighted Jacobian, weighted error, mu)."""
-        d, s, jac = self.cfg.data, self._site_id, self._jac
-        xmat = d.site_xmat[s]
-        frame = _se3.xmat_xpos_to_wxyz_xyz(xmat, d.site_xpos[s])
-        mujoco.mj_jacSite(self.model, d, jac[:3], jac[3:], s)
-        body_jac = _se3.se3_rotation_adjoint_from_xmat(xmat) @ jac
-        error = _se3.se3_rminus(self._target, frame)
-        jacobian = -_se3.se3_jlog(_se3.se3_inverse_multiply(self._target, frame)) @ body_jac
-        cost, task = self._frame_cost, self.frame
-        weighted_error = cost * (-task.gain * error)
-        return (
-            cost[:, None] * jacobian,
-            weighted_error,
-            task.lm_damping * float(weighted_error @ weighted_error),
+        xmat, target = self._site_xmat, self._target
+        frame = _se3.xmat_xpos_to_wxyz_xyz(xmat, self._site_xpos)
+        mujoco.mj_jacSite(self.model, self.cfg.data, self._jac_pos, self._jac_rot, self._site_id)
+        body_jac = _se3.se3_rotation_adjoint_from_xmat(xmat) @ self._jac
+        error = _se3.se3_rminus(target, frame)
+        # cost * -(jlog @ J): the sign folded into the cost (an exact negation either way).
+        weighted_jac = self._neg_cost_col * (
+            _se3.se3_jlog(_se3.se3_inverse_multiply(target, frame)) @ body_jac
         )
+        weighted_error = self._error_scale * error
+        return weighted_jac, weighted_error, self.frame.lm_damping * float(weighted_error @ weighted_error)
 
     def step(self, position: np.ndarray, rotation: np.ndarray, dt: float) -> np.ndarray:
         """One differential IK step toward the target pose; integrates the configuration.
@@ -406,11 +405,11 @@ class ArmIK:
             c = -(e_frame @ w_frame + e_post @ w_post)
             q = self._qpos[self.qpos_adr]
         if dt != self._reach_dt:
-            self._reach_dt, self._reach = dt, self._vmax * dt
-        gain, reach, n = self.config_limit.gain, self._reach, self._n
+            self._reach_dt, self._reach, self._neg_reach = dt, self._vmax * dt, -self._vmax * dt
+        gain, n = self.config_limit.gain, self._n
         bounds = self._bounds
-        np.minimum(gain * (self._hi - q), reach, out=bounds[:n])
-        np.maximum(gain * (self._lo - q), -reach, out=bounds[n:])
+        np.minimum(gain * (self._hi - q), self._reach, out=bounds[:n])
+        np.maximum(gain * (self._lo - q), self._neg_reach, out=bounds[n:])
         G, h = self._no_rows, self._no_h
         if self.collision_limit is not None:
             candidates = self._collision_candidates()
@@ -429,7 +428,10 @@ class ArmIK:
         if flag <= 0 or not math.isfinite(float(x.sum())):
             raise IKError(f"no IK solution toward {np.round(position, 3).tolist()} (daqp exit flag {flag})")
         v, model, d = self._v, self.model, cfg.data
-        v[self.dof_adr] = x / dt
+        if self._all_arm:
+            np.divide(x, dt, out=v)
+        else:
+            v[self.dof_adr] = x / dt
         # Configuration.integrate_inplace: integrate, then kinematics and the com-based quantities the
         # Jacobians need.
         mujoco.mj_integratePos(model, self._qpos, v, dt)
