@@ -14,7 +14,8 @@ marks child <- parent (factor level) when:
 3. **action**: the action drives the arm: `eef <- action` when the end effector moved, `gripper <- action`
    when the opening changed.
 4. **targeting**: a skill reports which factors' poses set its motion (MOVE_TO butter reads the butter);
-   `eef <- target` when the end effector moved.
+   `eef <- target` when the end effector moved, and `object <- target` for an object carried in the hand
+   (the butter brought above the pot depends on where the pot is).
 5. **state machines**, compared step by step: stove on/heat changed -> `stove <- switch`; melt progressed
    -> `butter <- pot, stove, switch`; cook progressed or the status changed -> `meatball <- butter, pot,
    stove, switch`.
@@ -211,13 +212,22 @@ class DependencyTracker:
             self._edges[gr, :N] |= touch
 
     # ------------------------------------------------------------------ the result
-    def matrix(self, targets: Iterable[str] = ()) -> np.ndarray:
-        """(N, N + 1) bool: child x (parent factors, action). `targets`: factors the skill's motion read."""
+    def matrix(self, targets: Iterable[str] = (), carried: Iterable[str] = ()) -> np.ndarray:
+        """(N, N + 1) bool: child x (parent factors, action).
+
+        targets: factors whose poses set the skill's motion (the end effector's goal);
+        carried: objects in the hand during the skill, whose motion that goal sets too.
+        """
         e = self._edges.copy()
+        targets = tuple(targets)
         if self._moved_any[F["eef"]]:
             e[F["eef"], ACTION] = True
             for t in targets:
                 e[F["eef"], F[t]] = True
+        for c in carried:
+            if self._moved_any[F[c]]:
+                for t in targets:
+                    e[F[c], F[t]] = True
         if self._moved_any[F["gripper"]]:
             e[F["gripper"], ACTION] = True
         np.fill_diagonal(e[:, :N], False)

@@ -231,7 +231,7 @@ class KitchenEnv(_KitchenBase):
     simulation during the skill (see `elden_kitchen.dependencies`): contact between factors' bodies
     while the child moves (the fingers count as eef and gripper), the melted butter's weld to the pot,
     the action driving eef and gripper when they move, the factor a skill's motion targets
-    (`eef <- butter` for move_to_butter), and the cooking state machines (melt <- pot, stove, switch;
+    (`eef <- butter` for move_to_butter; a carried object gets the same edge), and the cooking state machines (melt <- pot, stove, switch;
     cook <- butter, pot, stove, switch; stove <- switch). Self edges are False. With
     `variable_level=True`, `local_dependencies_variables` (D, D + 1) too. After a MuJoCo instability
     the episode ends with `info["physics_error"]`; `reset()` starts cleanly.
@@ -317,7 +317,10 @@ class KitchenEnv(_KitchenBase):
         obs = self._observe()
         if not all(np.isfinite(v).all() for v in obs.values()):
             return self._physics_error(PhysicsError("non-finite state after the skill"), obs_before)
-        deps = self._tracker.matrix(self._targets(index, held_before, self.skills.held()))
+        deps = self._tracker.matrix(
+            self._targets(index, held_before, self.skills.held()),
+            carried=(held_before,) if held_before else (),
+        )
         pred = self.sim.predicates
         info = self._info(pred, deps, flat_before, self.factor_spec.flatten(obs))
         info["skill"] = {
