@@ -71,3 +71,45 @@ def test_ground_truth_graph_per_skill_step(recorded):
     rrd, _, names = recorded
     gt = rrd.rows("deps/ground_truth_matrix", "Tensor:data", "skill_step")
     assert len(gt) == len(names)
+
+
+def test_predicted_graphs_equal_the_models_thresholded_scores(tmp_path):
+    """`record --dynamics MODEL`: one predicted graph per skill step, equal to the model's graph at epsilon."""
+    from elden_kitchen.agent.config import DynamicsConfig
+    from elden_kitchen.agent.graph import dependency_scores
+    from elden_kitchen.agent.model import EnsembleDynamics
+    from elden_kitchen.dependency_views import edges_of
+
+    env = gym.make("elden_kitchen/Kitchen-v0")
+    base = env.unwrapped
+    spec = base.factor_spec
+    cfg = DynamicsConfig(
+        ensemble_size=2, encoder_mlp=(16,), attn_dim=8, attn_out=16, post_attn_mlp=(16,), epsilon=0.02
+    )
+    model = EnsembleDynamics(spec, cfg, seed=0)
+    policy = base.make_scripted_policy()
+    obs, _ = env.reset(seed=0)
+    policy.reset()
+    steps = []
+    for _ in range(4):
+        a = policy(obs)
+        nxt, *_ = env.step(a)
+        steps.append((spec.flatten(obs), a, spec.flatten(nxt)))
+        obs = nxt
+    o, a, n = (np.array(x) for x in zip(*steps))
+    model.fit_normalization(o, a, n)
+    path = tmp_path / "dyn.pt"
+    model.save(path)
+    out = tmp_path / "dyn.rrd"
+    assert main(["record", "--max-skills", "4", "--dynamics", str(path), "--out", str(out)]) == 0
+    rec = Rrd(out)
+    rows = rec.rows("deps/predicted", "GraphEdges:edges", "skill_step").values
+    got = [sorted((e["first"], e["second"]) for e in row) for row in rows]
+    names = list(spec.names)
+    want = []
+    for o_i, a_i, _ in steps:
+        s = dependency_scores(model, o_i[None], np.array([a_i])).mean(dim=1)[0].numpy()
+        want.append(sorted(edges_of(s >= cfg.epsilon, [*names, "action"], names)))
+    assert len(got) == len(want) == 4
+    assert got == want
+    assert any(got), "an untrained model still has some edges above epsilon: the comparison is not vacuous"

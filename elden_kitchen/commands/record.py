@@ -108,8 +108,9 @@ def _scorer(path: str, spec):
 
     def score(obs, action, next_obs):
         flat = spec.flatten(obs)[None]
-        x = model.encode(flat, np.asarray([action]))
-        return dependency_scores(model, x).mean(dim=1)[0].detach().numpy()  # (N, N + 1), ensemble mean
+        return (
+            dependency_scores(model, flat, np.asarray([action])).mean(dim=1)[0].numpy()
+        )  # (N, N + 1), ensemble mean
 
     return score, float(model.config.epsilon)
 
