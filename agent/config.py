@@ -109,8 +109,11 @@ class DynamicsConfig:
         metadata={"help": "what a categorical child's score differentiates: log p, 2 sqrt(p) or p"},
     )
     epsilon: float = field(
-        default=0.05,
-        metadata={"help": "deployed threshold on |d prediction / d input| (normalized units)"},
+        default=0.5,
+        metadata={
+            "help": "deployed threshold on |d prediction / d input|: the child's predicted change "
+            "(in its std) per std of the parent"
+        },
     )
     reduce: Literal["max", "norm"] = field(
         default="max", metadata={"help": "how a factor's Jacobian entries become one score"}

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from .atomic import atomic_open
 from .errors import DatasetError
 from .spec import FactorSpecLike, SpecView
 
@@ -196,25 +196,17 @@ class TransitionDataset:
             path = path.with_name(path.name + ".npz")
         path.parent.mkdir(parents=True, exist_ok=True)
         meta = {"format_version": FORMAT_VERSION, **self.meta}
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                np.savez_compressed(
-                    f,
-                    obs=self.obs,
-                    action=self.action,
-                    next_obs=self.next_obs,
-                    deps=self.deps,
-                    episode=self.episode,
-                    spec=np.array(json.dumps(self.spec_dict)),
-                    meta=np.array(json.dumps(meta)),
-                )
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with atomic_open(path) as f:
+            np.savez_compressed(
+                f,
+                obs=self.obs,
+                action=self.action,
+                next_obs=self.next_obs,
+                deps=self.deps,
+                episode=self.episode,
+                spec=np.array(json.dumps(self.spec_dict)),
+                meta=np.array(json.dumps(meta)),
+            )
         return path
 
     @classmethod

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
@@ -25,6 +24,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from .atomic import atomic_write_bytes, save_figure
 from .baselines import METHODS, Attn, make_method
 from .config import BaselineConfig, DynamicsConfig
 from .data import TransitionDataset
@@ -188,23 +188,22 @@ def format_table(result: DetectionResult) -> str:
     return "\n".join(rows)
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+def paper_reference(env_id: str | None) -> tuple[str, float, float] | None:
+    """(task, ROC AUC, F1) of ELDEN in the paper's Table 3 for an env id, matched on the env's own
+    name (`elden_kitchen/Thawing-v0` -> thawing: the namespace is not the task), or None."""
+    key = (env_id or "").lower().rsplit("/", 1)[-1]
+    for name, (auc, f1) in PAPER_ELDEN.items():
+        if key.startswith(name):
+            return name, auc, f1
+    return None
 
 
 def _reference(env_id: str | None) -> str:
-    key = (env_id or "").lower()
-    for name, (auc, f1) in PAPER_ELDEN.items():
-        if name in key:
-            return f"\nPaper (Table 3, ELDEN, best lambda) on {name}: ROC AUC {auc:.2f}, F1 {f1:.2f}.\n"
-    return ""
+    ref = paper_reference(env_id)
+    if ref is None:
+        return ""
+    name, auc, f1 = ref
+    return f"\nPaper (Table 3, ELDEN, best lambda) on {name}: ROC AUC {auc:.2f}, F1 {f1:.2f}.\n"
 
 
 def write_reports(result: DetectionResult, out_dir: str | os.PathLike[str]) -> dict[str, Path]:
@@ -212,7 +211,7 @@ def write_reports(result: DetectionResult, out_dir: str | os.PathLike[str]) -> d
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"json": out / "detection.json", "markdown": out / "detection.md", "plot": out / "roc.png"}
-    _atomic_write(paths["json"], json.dumps(result.to_dict(), indent=2, allow_nan=True).encode())
+    atomic_write_bytes(paths["json"], json.dumps(result.to_dict(), indent=2, allow_nan=True).encode())
     n = result.n_transitions
     md = (
         f"# Local dependency detection: {result.env_id or 'dataset'}\n\n"
@@ -223,7 +222,7 @@ def write_reports(result: DetectionResult, out_dir: str | os.PathLike[str]) -> d
         + "\n\nROC AUC and F1 pool every (transition, child, parent) entry of the test split except "
         "self edges; the F1 threshold is chosen on the validation split.\n" + _reference(result.env_id)
     )
-    _atomic_write(paths["markdown"], md.encode())
+    atomic_write_bytes(paths["markdown"], md.encode())
     plot_roc(result, paths["plot"])
     if "elden" in result.trained:
         paths["model"] = result.trained["elden"].model.save(out / "elden.pt")
@@ -253,16 +252,7 @@ def plot_roc(result: DetectionResult, path: str | os.PathLike[str]) -> Path:
     )
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".png")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, format="png")
-        os.replace(tmp, path)
-    finally:
-        plt.close(fig)
-        Path(tmp).unlink(missing_ok=True)
-    return path
+    return save_figure(fig, path)
 
 
 def parse_methods(methods: Sequence[str]) -> tuple[str, ...]:

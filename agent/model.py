@@ -28,7 +28,6 @@ import itertools
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -37,6 +36,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from .atomic import atomic_open
 from .config import DynamicsConfig
 from .data import spec_to_dict
 from .errors import AgentConfigError, DatasetError
@@ -388,7 +388,8 @@ class EnsembleDynamics(nn.Module):
         obs, next_obs = np.asarray(obs, np.float64), np.asarray(next_obs, np.float64)
         if len(obs) < 2:
             raise DatasetError(f"normalization needs at least 2 transitions, got {len(obs)}")
-        std = np.maximum(obs.std(0), 1e-6)
+        # A slot constant in the training data would otherwise blow up any other value it takes.
+        std = np.maximum(obs.std(0), 1e-3)
         dstd = np.maximum((next_obs - obs).std(0), np.maximum(self.config.delta_std_floor * std, 1e-6))
         cat = self.layout.in_cat_src
         mean = obs.mean(0)
@@ -531,16 +532,8 @@ class EnsembleDynamics(nn.Module):
             "seed": self.seed,
             "state_dict": {k: v.detach().cpu() for k, v in self.state_dict().items()},
         }
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                torch.save(payload, f)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with atomic_open(path) as f:
+            torch.save(payload, f)
         return path
 
     @classmethod

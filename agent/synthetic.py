@@ -8,8 +8,8 @@ Four factors in a plane (positions in arbitrary length units):
 | `box`     | pos (2)                                     | pushed to distance `radius + push_margin` from the     |
 |           |                                             | agent's new pos if the agent comes closer than         |
 |           |                                             | `radius`; else unchanged                               |
-| `light`   | pos (2, fixed), on (categorical, 2 classes) | `on` flips when the action toggles while the agent is  |
-|           |                                             | within `switch_radius` of `pos`                        |
+| `light`   | pos (2, constant: the switch), on           | `on` flips when the action toggles while the agent is  |
+|           | (categorical, 2 classes)                    | within `switch_radius` of `pos`                        |
 | `drifter` | value (2)                                   | 0.9 * value + 0.1 * noise, whatever happens            |
 
 Ground truth (`info["local_dependencies"]`, child x parent, action last), chosen so that each edge
@@ -22,6 +22,9 @@ next-state distribution.
   decides whether the light flips; away from it no action does). light <- agent is never labelled:
   moving the agent a little inside the radius does not change the outcome.
 - drifter: no parents besides itself. Self edges are never labelled.
+
+The switch sits at `switch_pos` (fixed by default; `None` draws it per episode, which makes the
+light's dependency relational and much harder to learn in a short run).
 
 Discrete actions (default): 0 +x, 1 -x, 2 +y, 3 -y, 4 no-op, 5 toggle. Continuous actions (3,) in
 [-1, 1]: (dx, dy) scaled by `step`, and a toggle channel: within the radius the light flips with

@@ -14,18 +14,20 @@ Entities written by `DependencyLogger` (at whatever time the target is at):
     deps/ground_truth_matrix            Tensor: the ground-truth matrix as 0 / 1
     deps/errors/false_positives, deps/errors/false_negatives   Scalars, when the truth is given
 
-`TrainingGraphLogger` writes graph statistics and the mean graph over training under `train/graph`.
+`TrainingGraphLogger` writes graph statistics and the mean graph over training under `train/graph`;
+`TrainingRecorder` is the hook that `elden-kitchen train --graph-rrd` passes to the training loop.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .errors import ConfigError
-from .recording import LogTarget, rerun_module
+from .recording import LogTarget, open_recording, rerun_module
 
 _LOW = np.array([200, 200, 200, 60], np.float64)  # a score of 0: faint grey
 _MID = np.array([255, 170, 0, 255], np.float64)  # at the threshold: amber
@@ -294,3 +296,46 @@ class TrainingGraphLogger:
     def mean_over_training(self) -> np.ndarray | None:
         """(n, n + 1) edge frequency over every graph logged so far (None before the first)."""
         return None if self._sum is None else self._sum / self._count
+
+
+TRAINING_METRICS = (
+    "success_rate", "normalized_stage", "ext_return", "int_return", "r_int_mean", "dyn_loss",
+    "graph_density", "graph_disagreement", "steps_per_s",
+)  # fmt: skip
+
+
+class TrainingRecorder:
+    """A rollout hook for `agent.explore.train` (its `RolloutHook` protocol) writing a training `.rrd`.
+
+    Per rollout, on the `env_steps` timeline: the run's metrics as Scalars under `train/metrics/`
+    (NaN ones skipped), and once the dynamics model has started, `TrainingGraphLogger`'s graph
+    statistics and mean graphs under `train/graph` (precision / recall / F1 against the envs'
+    ground truth when they report one). Every log goes to disk as it happens, so an interrupted run
+    leaves a readable file; `close()` writes the footer.
+    """
+
+    def __init__(
+        self, path: str | Path, factor_names: Sequence[str], *, application_id: str = "elden_kitchen"
+    ):
+        self.path = Path(path)
+        self.stream = open_recording(
+            self.path, application_id=application_id, recording_id=self.path.stem,
+            blueprint=training_blueprint(),
+        )  # fmt: skip
+        self.graphs = TrainingGraphLogger(self.stream, factor_names)
+        self.rr = self.graphs.rr
+
+    def __call__(
+        self, step: int, row: Mapping[str, Any], graphs: np.ndarray | None, ground_truth: np.ndarray | None
+    ) -> None:
+        self.stream.set_time(self.graphs.timeline, sequence=int(step))
+        for key in TRAINING_METRICS:
+            value = row.get(key)
+            if value is not None and np.isfinite(value):
+                self.stream.log(f"train/metrics/{key}", self.rr.Scalars(float(value)))
+        if graphs is not None:
+            self.graphs.log(step, graphs, ground_truth=ground_truth)
+        self.stream.flush()
+
+    def close(self) -> None:
+        self.stream.disconnect()

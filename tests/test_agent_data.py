@@ -137,3 +137,17 @@ def test_continuous_actions_are_stored_as_vectors():
     d = collect(lambda: SyntheticPushEnv(SyntheticConfig(action="continuous")), 60, progress=False)
     assert d.action.shape == (60, 3) and d.action.dtype == np.float32
     assert d.spec.action_size == 3 and d.spec.action_n == 0
+
+
+def test_atomic_writes_keep_the_old_file_when_a_write_fails(tmp_path):
+    from elden_kitchen.agent.atomic import atomic_open, atomic_write_text
+
+    path = tmp_path / "sub" / "f.txt"
+    atomic_write_text(path, "old")
+    with pytest.raises(RuntimeError, match="mid-write"), atomic_open(path) as f:
+        f.write(b"new, half written")
+        raise RuntimeError("mid-write")
+    assert path.read_text() == "old"
+    assert sorted(p.name for p in path.parent.iterdir()) == ["f.txt"]  # no temp file left behind
+    atomic_write_text(path, "new")
+    assert path.read_text() == "new"

@@ -132,3 +132,13 @@ def test_detection_config_validates():
     )
     with pytest.raises(AgentConfigError, match="labels of one class only"):
         run_detection(flat, DetectionConfig(methods=("elden",)), progress=False)
+
+
+def test_paper_reference_matches_the_task_not_the_namespace():
+    from elden_kitchen.agent.detection import paper_reference
+
+    assert paper_reference("elden_kitchen/Kitchen-v0") == ("kitchen", 0.66, 0.25)
+    assert paper_reference("elden_kitchen/Thawing-v0") == ("thawing", 0.71, 0.57)
+    assert paper_reference("elden_kitchen/CarWash-v0") == ("carwash", 0.78, 0.66)
+    assert paper_reference("elden_kitchen/Minecraft2D-v0") is None  # not in Table 3
+    assert paper_reference("synthetic") is None and paper_reference(None) is None

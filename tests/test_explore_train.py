@@ -87,6 +87,60 @@ def test_tiny_run_writes_checkpoint_logs_and_plot(tmp_path):
     assert comparable(read_csv(out / "progress.csv")) == comparable(rows)
 
 
+def test_graph_rrd_logs_metrics_and_graphs_over_training_and_resume_keeps_the_first_file(tmp_path):
+    pytest.importorskip("rerun")
+    import numpy as np
+
+    from elden_kitchen.envs.gridworlds.thawing import ThawingEnv
+    from elden_kitchen.rrd import Rrd
+
+    out = tmp_path / "run"
+    assert train(out, "--graph-rrd") == 0
+    rrd = Rrd(out / "graphs.rrd")
+    rows = read_csv(out / "progress.csv")
+    success = rrd.rows("train/metrics/success_rate", "Scalars:scalars", "env_steps")
+    logged = [r for r in rows if not math.isnan(r["success_rate"])]
+    assert success.times.tolist() == [r["step"] for r in logged]
+    assert [v[0] for v in success.values] == pytest.approx([r["success_rate"] for r in logged])
+    density = rrd.rows("train/graph/density", "Scalars:scalars", "env_steps")
+    assert density.times.tolist()[-1] == 128 and len(density.times) >= 2  # the model trained from step 32
+    for stat in ("precision", "recall", "f1", "edges_per_sample"):  # Thawing reports its ground truth
+        vals = [v[0] for v in rrd.rows(f"train/graph/{stat}", "Scalars:scalars", "env_steps").values]
+        assert len(vals) == len(density.times) and all(np.isfinite(vals)), stat
+    n = len(ThawingEnv().factor_spec.factors)
+    mean = rrd.rows("train/graph/mean_over_training", "Tensor:data", "env_steps").values[-1][0]
+    m = np.reshape(mean["buffer"], (n, n + 1))
+    assert ((m >= 0) & (m <= 1)).all()
+    size = (out / "graphs.rrd").stat().st_size
+
+    assert train(out, "--graph-rrd", "--resume", "--steps", "192") == 0
+    assert (out / "graphs.rrd").stat().st_size == size  # the first part's file is kept as it was
+    resumed = Rrd(out / "graphs-from128.rrd").rows("train/graph/density", "Scalars:scalars", "env_steps")
+    assert resumed.times.tolist() == [160, 192]
+
+
+def test_rollout_hooks_get_the_models_graphs_of_the_rollout_and_its_ground_truth(tmp_path):
+    import numpy as np
+
+    from elden_kitchen.agent.explore.config import TrainConfig
+    from elden_kitchen.agent.explore.train import train as train_fn
+
+    calls = []
+    cfg = TrainConfig(env="elden_kitchen/Thawing-v0", method="curiosity", n_envs=2, n_steps=16, batch_size=16,
+                      n_epochs=1, steps=64, checkpoint_every=64, warmup_steps=32, pretrain_updates=2,
+                      dyn_width=8, ensemble=3, out=str(tmp_path / "run"), progress=False)  # fmt: skip
+    train_fn(cfg, ("elden_kitchen",), [lambda *a: calls.append(a)])
+    assert [c[0] for c in calls] == [32, 64]
+    step, row, graphs, truth = calls[-1]
+    assert row["step"] == 64
+    assert graphs is not None and truth is not None and graphs.shape == truth.shape
+    b, n, t = graphs.shape
+    assert b == 32 and t == n + 1  # every transition of a 32-step rollout, under the 256 cap
+    assert set(np.unique(truth)) <= {0.0, 1.0} and truth.any()
+    ens = np.unique(graphs * 3)  # edge frequencies over 3 members
+    np.testing.assert_allclose(ens, np.round(ens))
+
+
 def test_same_seed_gives_identical_rollouts_and_rewards(tmp_path):
     a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
     short = ("--steps", "64")

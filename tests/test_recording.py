@@ -614,6 +614,11 @@ def test_without_rerun_the_commands_fail_with_the_install_hint(monkeypatch, caps
     assert cli.main(["replay", "x.rrd"]) == 2
     err = capsys.readouterr().err
     assert 'pip install "elden-kitchen[viz]"' in err and "Traceback" not in err
+    argv = ["train", "--env", "elden_kitchen/Thawing-v0", "--graph-rrd", "--out", str(tmp_path / "run")]
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert 'pip install "elden-kitchen[viz]"' in err and "Traceback" not in err
+    assert not (tmp_path / "run").exists()  # refused before anything was written
     with pytest.raises(MissingDependencyError, match=r"elden-kitchen\[viz\]"):
         open_recording("a.rrd")
     with pytest.raises(MissingDependencyError):

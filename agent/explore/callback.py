@@ -10,7 +10,11 @@ never change this rollout's rewards. Both make the same updates on the same sche
 columns).
 
 At each rollout's end a row of metrics goes to the CSV log and to SB3's logger (TensorBoard), and
-the progress bar shows the success rate and normalized stage.
+the progress bar shows the success rate and normalized stage. Each of `rollout_hooks` (see
+`RolloutHook`) then gets the row, and once the model has started, the predicted local dependency
+graphs of up to `graph_sample` of the rollout's transitions (evenly spaced, so no RNG is drawn and a
+resumed run stays identical) beside their ground truth from `info["local_dependencies"]` when every
+env reports it: how `elden-kitchen train --graph-rrd` logs the graphs over training.
 """
 
 from __future__ import annotations
@@ -18,7 +22,8 @@ from __future__ import annotations
 import hashlib
 import math
 import time
-from typing import Any, cast
+from collections.abc import Mapping, Sequence
+from typing import Any, Protocol, cast
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
@@ -43,6 +48,16 @@ def _mean(values: list[float]) -> float:
     return float(np.mean(v)) if v else math.nan
 
 
+class RolloutHook(Protocol):
+    """Called at each rollout's end with the env steps so far, the CSV row, and (None before the
+    model starts, or for PPO alone) the predicted graphs (B, N, N+1) as edge frequencies over the
+    ensemble, with the ground-truth graphs (B, N, N+1) when the envs report them."""
+
+    def __call__(
+        self, step: int, row: Mapping[str, Any], graphs: np.ndarray | None, ground_truth: np.ndarray | None
+    ) -> None: ...
+
+
 class DynamicsCallback(BaseCallback):
     """Adds the agent's transitions to the learner's replay, trains it, logs a row per rollout."""
 
@@ -53,10 +68,15 @@ class DynamicsCallback(BaseCallback):
         learner: DynamicsLearner | None,
         log: CsvLog,
         progress: Any = None,
+        rollout_hooks: Sequence[RolloutHook] = (),
+        graph_sample: int = 256,
     ):
         super().__init__(verbose=0)
         self.config, self.wrapper, self.learner, self.log = config, wrapper, learner, log
         self.progress = progress
+        self.rollout_hooks = list(rollout_hooks)
+        self.graph_sample = int(graph_sample)
+        self._probe: list[tuple[np.ndarray, np.ndarray, np.ndarray | None]] = []
         self.episodes = 0
         self.wall_s = 0.0
         self.last_row: dict[str, Any] = {}
@@ -86,6 +106,11 @@ class DynamicsCallback(BaseCallback):
             if self.wrapper.last_transition is None:
                 raise RuntimeError("the env wrapper recorded no transition for this step")
             self.learner.add(*self.wrapper.last_transition)
+            if self.rollout_hooks:
+                obs, action, _ = self.wrapper.last_transition
+                deps = [i.get("local_dependencies") for i in infos]
+                truth = None if any(d is None for d in deps) else np.stack([np.asarray(d) for d in deps])
+                self._probe.append((np.array(obs), np.array(action), truth))
             if self.learner.started:
                 if self.config.train_at == "step":
                     self.learner.update(self.config.updates_per_step)
@@ -139,11 +164,29 @@ class DynamicsCallback(BaseCallback):
         for k, v in row.items():
             if k not in ("step", "rollout_digest") and not k.startswith("ppo_"):
                 self.logger.record(f"explore/{k}", v)
+        if self.rollout_hooks:
+            graphs, truth = self._probe_graphs()
+            for hook in self.rollout_hooks:
+                hook(int(self.num_timesteps), row, graphs, truth)
+        self._probe = []
         if self.progress is not None:
             self.progress.set_postfix(
                 success=f"{row['success_rate']:.2f}", stage=f"{row['normalized_stage']:.2f}",
                 r_int=f"{row['r_int_mean']:.3g}", refresh=False,
             )  # fmt: skip
+
+    def _probe_graphs(self) -> tuple[np.ndarray | None, np.ndarray | None]:
+        lr = self.learner
+        if lr is None or not lr.started or not self._probe:
+            return None, None
+        obs = np.concatenate([p[0] for p in self._probe])
+        action = np.concatenate([p[1] for p in self._probe])
+        idx = np.unique(np.linspace(0, len(obs) - 1, min(self.graph_sample, len(obs))).round().astype(int))
+        graphs = lr.graphs(obs[idx], action[idx])
+        truths = [p[2] for p in self._probe if p[2] is not None]
+        if len(truths) < len(self._probe):
+            return graphs, None
+        return graphs, np.concatenate(truths)[idx].astype(np.float64)
 
     def mark_resumed(self) -> None:
         """Restart the wall clock (time between a checkpoint and a kill is not counted)."""

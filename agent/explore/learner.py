@@ -27,6 +27,7 @@ from ..baselines import PCMI
 from ..config import BaselineConfig, DynamicsConfig
 from ..data import spec_to_dict
 from ..errors import AgentConfigError
+from ..graph import dependency_graph, dependency_scores
 from ..method import DetectionMethod, Elden
 from ..model import Targets
 from ..spec import FactorSpecLike, SpecView
@@ -208,6 +209,15 @@ class DynamicsLearner:
             raise RuntimeError(f"method {c.method!r} has no reward")
         self.seconds["reward"] += time.perf_counter() - t0
         return np.nan_to_num(r, nan=0.0, posinf=0.0, neginf=0.0), stats
+
+    def graphs(self, obs: np.ndarray, action: np.ndarray) -> np.ndarray:
+        """The model's local dependency graphs for raw flat states (B, D) and actions: (B, N, N+1)
+        edge frequencies over the ensemble members, an edge being score >= `config.epsilon` (the
+        Jacobian graph of agent/graph.py, whatever the reward method). Needs a started learner."""
+        if not self.started:
+            raise RuntimeError("the dynamics model has not started training; no graphs yet")
+        g = dependency_graph(dependency_scores(self.model, obs, action), self.config.epsilon)
+        return g.to(torch.float64).mean(1).cpu().numpy()
 
     # --- checkpoints -------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:

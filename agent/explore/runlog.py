@@ -23,6 +23,8 @@ import os
 from pathlib import Path
 from typing import Any
 
+from ..atomic import save_figure
+
 COLUMNS: tuple[str, ...] = (
     "step", "episodes", "success_rate", "normalized_stage", "ext_return", "int_return", "ep_length",
     "r_int_mean", "dyn_loss", "dyn_updates", "dyn_skipped", "replay_size", "graph_density",
@@ -125,9 +127,4 @@ def plot_run(csv_path: str | os.PathLike[str], png_path: str | os.PathLike[str],
         ax.set_xlabel("environment steps")
     fig.suptitle(title)
     fig.tight_layout()
-    png_path = Path(png_path)
-    tmp = png_path.with_name(png_path.name + ".tmp.png")
-    fig.savefig(tmp, dpi=90)
-    plt.close(fig)
-    os.replace(tmp, png_path)
-    return png_path
+    return save_figure(fig, png_path, dpi=90)

@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from ..atomic import save_figure
 from ..errors import AgentConfigError
 from .config import METHODS, TrainConfig
 from .runlog import read_csv
@@ -269,9 +270,4 @@ def plot_comparison(curves: list[dict[str, Any]], path: str | os.PathLike[str]) 
         ax.legend(loc="best", fontsize=8)
     fig.suptitle("mean ± std over seeds")
     fig.tight_layout()
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp.png")
-    fig.savefig(tmp, dpi=90)
-    plt.close(fig)
-    os.replace(tmp, path)
-    return path
+    return save_figure(fig, path, dpi=90)

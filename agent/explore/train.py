@@ -48,11 +48,12 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
+from ..atomic import atomic_write_text
 from ..collect import make_env
 from ..data import spec_to_dict
 from ..errors import AgentConfigError
 from ..spec import SpecView
-from .callback import DynamicsCallback
+from .callback import DynamicsCallback, RolloutHook
 from .checkpoint import capture_rng, load_checkpoint, restore_rng, save_checkpoint
 from .config import TrainConfig
 from .learner import DynamicsLearner
@@ -137,16 +138,10 @@ def _pickle_envs(venv: DummyVecEnv) -> bytes | None:
         return None
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 class Run:
     """One run's objects, built fresh or from a checkpoint; `train` drives it."""
 
-    def __init__(self, config: TrainConfig):
+    def __init__(self, config: TrainConfig, rollout_hooks: Sequence[RolloutHook] = ()):
         self.config = config
         self.out = config.run_dir()
         self.ckpt_path = self.out / "checkpoint.pt"
@@ -183,11 +178,13 @@ class Run:
         else:
             self.model = PPO.load(io.BytesIO(payload["ppo"]), env=self.venv, device="cpu", force_reset=False)
         self.model.set_logger(configure(str(self.out / "tb"), ["tensorboard"]))
-        self.callback = DynamicsCallback(config, self.venv, self.learner, self.log)
+        self.callback = DynamicsCallback(
+            config, self.venv, self.learner, self.log, rollout_hooks=rollout_hooks
+        )
         self._envs_picklable = True
         if payload is not None:
             self._restore(payload)
-        _atomic_write_text(self.out / "config.json", config.to_json())
+        atomic_write_text(self.out / "config.json", config.to_json())
 
     def _restore(self, payload: dict[str, Any]) -> None:
         step = int(payload["num_timesteps"])
@@ -240,7 +237,7 @@ class Run:
             self.callback.last_row,
         )  # fmt: skip
         summary = {"config": self.config.to_dict(), **result.to_dict()}
-        _atomic_write_text(self.out / "summary.json", json.dumps(summary, indent=2, default=_json_default))
+        atomic_write_text(self.out / "summary.json", json.dumps(summary, indent=2, default=_json_default))
         return result
 
     def close(self) -> None:
@@ -253,13 +250,16 @@ def _json_default(v: Any) -> Any:
     return str(v)
 
 
-def train(config: TrainConfig, setup_modules: Sequence[str] = ()) -> TrainResult:
-    """Run (or resume) `config` to `config.total_steps`; checkpoints every `checkpoint_interval`."""
+def train(
+    config: TrainConfig, setup_modules: Sequence[str] = (), rollout_hooks: Sequence[RolloutHook] = ()
+) -> TrainResult:
+    """Run (or resume) `config` to `config.total_steps`; checkpoints every `checkpoint_interval`.
+    `rollout_hooks` are called at each rollout's end (see `callback.RolloutHook`)."""
     if not config.env:
         raise AgentConfigError("TrainConfig.env is empty; pass a registered Gymnasium id")
     import_modules(setup_modules)
     torch.set_num_threads(1)
-    run = Run(config)
+    run = Run(config, rollout_hooks)
     model, total, interval = run.model, config.total_steps, config.checkpoint_interval
     bar = None
     if config.progress:

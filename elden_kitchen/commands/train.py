@@ -6,14 +6,19 @@
 Every option is a field of `elden_kitchen.agent.explore.TrainConfig` (its docstring says where the
 defaults differ from the ELDEN paper's Table 4). The run folder (default runs/<env>/<method>/seed<S>)
 gets progress.csv, TensorBoard events in tb/, curves.png, checkpoint.pt every --checkpoint-every
-steps, and at the end policy.zip, dynamics.pt and summary.json.
+steps, and at the end policy.zip, dynamics.pt and summary.json. With --graph-rrd (needs the viz
+extra) it also gets graphs.rrd: the run's metrics and, once the dynamics model trains, the graph
+statistics and mean local dependency graph over training (`TrainingRecorder`); a resumed run
+writes graphs-from<STEP>.rrd beside it instead of overwriting what the first part logged.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import ParamSpec, TypeVar
 
 from ..agent.errors import AgentError
@@ -59,12 +64,42 @@ def agent_errors_as_config_errors(fn: Callable[P, R]) -> Callable[P, R]:
 @dataclass(frozen=True)
 class Config(TrainConfig):
     env: str = field(default=DEFAULT_ENV, metadata={"help": "registered env id (elden_kitchen/...)"})
+    graph_rrd: bool = field(
+        default=False,
+        metadata={
+            "help": "also write the metrics and the graphs over training to <run>/graphs.rrd (viz extra)"
+        },
+    )
 
     def __post_init__(self) -> None:
         agent_errors_as_config_errors(super().__post_init__)()
 
     def train_config(self) -> TrainConfig:
-        return TrainConfig.from_dict(self.to_dict())
+        known = {f.name for f in dataclasses.fields(TrainConfig)}
+        return TrainConfig.from_dict({k: v for k, v in self.to_dict().items() if k in known})
+
+
+def graph_rrd_path(config: TrainConfig) -> Path:
+    """graphs.rrd in the run folder, or graphs-from<STEP>.rrd when resuming a run that has one."""
+    out = config.run_dir()
+    path = out / "graphs.rrd"
+    ckpt = out / "checkpoint.pt"
+    if config.resume and ckpt.exists():
+        from ..agent.explore.checkpoint import load_checkpoint
+
+        step = int(load_checkpoint(ckpt)["num_timesteps"])
+        path = out / f"graphs-from{step}.rrd"
+    return path
+
+
+def factor_names(env_id: str) -> list[str]:
+    import gymnasium as gym
+
+    env = gym.make(env_id)
+    try:
+        return [f.name for f in env.unwrapped.factor_spec.factors]  # type: ignore[attr-defined]
+    finally:
+        env.close()
 
 
 def run(config: Config) -> int:
@@ -72,7 +107,22 @@ def run(config: Config) -> int:
     check_env(config.env)
     from ..agent.explore.train import train
 
-    result = agent_errors_as_config_errors(train)(config.train_config(), SETUP_MODULES)
+    tc = config.train_config()
+    hooks = []
+    recorder = None
+    if config.graph_rrd:
+        require("rerun", "viz", "elden-kitchen train --graph-rrd")
+        from ..dependency_views import TrainingRecorder
+
+        path = graph_rrd_path(tc)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        recorder = TrainingRecorder(path, factor_names(config.env))
+        hooks.append(recorder)
+    try:
+        result = agent_errors_as_config_errors(train)(tc, SETUP_MODULES, hooks)
+    finally:
+        if recorder is not None:
+            recorder.close()
     final = result.final
     print(
         f"{config.method} on {config.env}, seed {config.seed}: {result.steps} steps in {result.wall_s:.0f} s "
@@ -81,4 +131,6 @@ def run(config: Config) -> int:
     keys = ("success_rate", "normalized_stage", "ext_return", "int_return", "dyn_loss", "graph_density")
     print(json.dumps({k: final.get(k) for k in keys}))
     print(f"run folder: {result.out}")
+    if recorder is not None:
+        print(f"graphs over training: {recorder.path} (elden-kitchen replay {recorder.path})")
     return 0
