@@ -20,6 +20,10 @@ from .errors import EldenKitchenError
 
 # name -> (module, one-line description). Each module defines `Config` and `run(config) -> int`.
 COMMANDS: dict[str, tuple[str, str]] = {
+    "quickstart": (
+        "elden_kitchen.commands.quickstart",
+        "a short PPO training run on Thawing-v0 that shows learning in minutes (the main job)",
+    ),
     "demo": ("elden_kitchen.commands.demo", "run the scripted policy on a few kitchens and print its skills"),
     "render": ("elden_kitchen.commands.render", "render a randomized scene to PNG and print its summary"),
     "eval-detection": (

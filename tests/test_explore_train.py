@@ -235,3 +235,32 @@ def test_envs_that_cannot_be_pickled_resume_from_a_seeded_reset(tmp_path):
         result = train_fn(cfg.replace(steps=96, resume=True))
     assert result.resumed_from == 32 and result.steps == 96
     assert [r["step"] for r in read_csv(tmp_path / "run" / "progress.csv")] == [32, 64, 96]
+
+
+def test_quickstart_trains_then_compares_with_random_actions(tmp_path, capsys):
+    out = tmp_path / "qs"
+    argv = ["quickstart", "--steps", "1600", "--episodes", "5", "--out", str(out), "--no-progress"]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "learning curve" in text and "random actions" in text and "trained (  1600)" in text
+    assert (out / "curves.png").is_file() and load_checkpoint(out)["num_timesteps"] == 1600
+    assert main(argv) == 0  # a finished run is resumed (nothing to do) and re-evaluated
+    assert capsys.readouterr().out.count("trained (  1600)") == 1
+    assert main(["quickstart", "--steps", "0"]) == 2
+
+
+def test_random_baseline_is_seeded_and_curve_rows_weight_by_episodes():
+    from elden_kitchen.agent.explore.evaluate import evaluate_random
+    from elden_kitchen.commands.quickstart import curve_rows
+
+    a = evaluate_random("elden_kitchen/Thawing-v0", 6, seed=3, setup_modules=("elden_kitchen",))
+    b = evaluate_random("elden_kitchen/Thawing-v0", 6, seed=3, setup_modules=("elden_kitchen",))
+    assert a.per_episode == b.per_episode and a.method == "random" and a.step == 0
+    assert [e["seed"] for e in a.per_episode] == list(range(3, 9))
+    rows = [
+        {"step": 10, "episodes": 1, "success_rate": 0.0, "normalized_stage": 0.5},
+        {"step": 20, "episodes": 4, "success_rate": 1.0, "normalized_stage": math.nan},
+        {"step": 30, "episodes": 4, "success_rate": math.nan, "normalized_stage": math.nan},
+    ]
+    ((first, last, success, stage),) = curve_rows(rows, bins=1)
+    assert (first, last) == (0, 20) and success == pytest.approx(3 / 4) and stage == pytest.approx(0.5)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 import io
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -67,7 +67,33 @@ def evaluate(
     encoder = PolicyObservation(spec, onehot=config.policy_obs == "onehot")
     model = PPO.load(io.BytesIO(payload["ppo"]), device="cpu")
     torch.manual_seed(seed)
-    env = make_env(config.env)
+
+    def act(obs: Any) -> Any:
+        action, _ = model.predict(encoder.single(obs), deterministic=deterministic)
+        return action.item() if spec.action_n else action
+
+    return _run_episodes(config.env, config.method, int(payload["num_timesteps"]), act, episodes, seed)
+
+
+def evaluate_random(
+    env_id: str, episodes: int = 20, seed: int = 0, setup_modules: Sequence[str] = ()
+) -> Evaluation:
+    """The same evaluation for uniformly random actions (the env's action space, seeded with
+    `seed`): the baseline a trained policy has to beat. Its method is "random", its step 0."""
+    if episodes < 1:
+        raise AgentConfigError(f"episodes must be >= 1, got {episodes}")
+    import_modules(setup_modules)
+    probe = make_env(env_id)
+    space = probe.action_space
+    probe.close()
+    space.seed(seed)
+    return _run_episodes(env_id, "random", 0, lambda obs: space.sample(), episodes, seed)
+
+
+def _run_episodes(
+    env_id: str, method: str, step: int, act: Callable[[Any], Any], episodes: int, seed: int
+) -> Evaluation:
+    env = make_env(env_id)
     rows: list[dict[str, float]] = []
     reached: dict[str, int] = {}
     try:
@@ -76,8 +102,7 @@ def evaluate(
             done, ret, length, success, stage = False, 0.0, 0, False, math.nan
             seen: set[str] = set()
             while not done:
-                action, _ = model.predict(encoder.single(obs), deterministic=deterministic)
-                obs, r, terminated, truncated, info = env.step(action.item() if spec.action_n else action)
+                obs, r, terminated, truncated, info = env.step(act(obs))
                 ret += float(r)
                 length += 1
                 success = success or bool(info.get("success", False))
@@ -97,7 +122,6 @@ def evaluate(
         return float(np.mean(v)) if v else math.nan
 
     return Evaluation(
-        config.env, config.method, int(payload["num_timesteps"]), episodes, mean("success"),
-        mean("normalized_stage"), mean("ext_return"), mean("length"),
-        {name: n / episodes for name, n in reached.items()}, rows,
+        env_id, method, step, episodes, mean("success"), mean("normalized_stage"), mean("ext_return"),
+        mean("length"), {name: n / episodes for name, n in reached.items()}, rows,
     )  # fmt: skip
