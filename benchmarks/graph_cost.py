@@ -6,7 +6,7 @@
 
 For the same batch of transitions, ELDEN's graph (one forward and one batched backward over the
 output slots) and pCMI's (one forward per dropped input token plus the full model, N+2 in all)
-are timed on the same model size; graphs per second = batch / median time. Training throughput
+are timed on the same model size, in turns; graphs per second = batch / median time. Training throughput
 is one ELDEN step (one batch per member) with the penalty on and off; samples/s counts every
 member's batch (steps/s x E x batch size).
 """
@@ -73,6 +73,20 @@ def _median_seconds(fn, repeats: int) -> float:
     return statistics.median(times)
 
 
+def _interleaved_median_seconds(fns, repeats: int) -> list[float]:
+    """Median time of each fn, timed in turns (a, b, a, b, ...) so that load from other jobs on a
+    shared machine falls on both alike."""
+    for fn in fns:
+        fn()  # warm-up
+    times: list[list[float]] = [[] for _ in fns]
+    for _ in range(repeats):
+        for i, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            fn()
+            times[i].append(time.perf_counter() - t0)
+    return [statistics.median(t) for t in times]
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--spec", choices=["kitchen", "synthetic"], default="kitchen")
@@ -110,8 +124,10 @@ def main(argv: list[str] | None = None) -> int:
         if a.device.startswith("cuda"):
             torch.cuda.synchronize()
 
-    t_elden = _median_seconds(lambda: (elden.member_scores(o, ac), sync()), a.repeats)
-    t_pcmi = _median_seconds(lambda: (pcmi.member_scores(o, ac, nx), sync()), a.repeats)
+    t_elden, t_pcmi = _interleaved_median_seconds(
+        [lambda: (elden.member_scores(o, ac), sync()), lambda: (pcmi.member_scores(o, ac, nx), sync())],
+        a.repeats,
+    )
 
     n = spec.n_factors
     ds = TransitionDataset.from_arrays(
