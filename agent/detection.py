@@ -122,7 +122,8 @@ def run_detection(
     out_dir: str | os.PathLike[str] | None = None,
     progress: bool = True,
 ) -> DetectionResult:
-    """Train and evaluate every configured method on `data`; write the reports when `out_dir`."""
+    """Train and evaluate every configured method on `data`; with `out_dir`, write the reports after
+    each method (so a run stopped in a later method's training keeps the finished methods' reports)."""
     cfg = config or DetectionConfig()
     train, val, test = data.split(cfg.split, seed=cfg.seed)
     val, test = _cap(val, cfg.max_eval), _cap(test, cfg.max_eval)
@@ -135,6 +136,17 @@ def run_detection(
             )
     results: dict[str, MethodResult] = {}
     trained: dict[str, DetectionMethod] = {}
+
+    def result_so_far() -> DetectionResult:
+        return DetectionResult(
+            data.meta.get("env_id"),
+            data.spec.names,
+            {"train": len(train), "val": len(val), "test": len(test)},
+            cfg,
+            {k: results[k] for k in cfg.methods if k in results},
+            trained,
+        )
+
     order = sorted(cfg.methods, key=lambda m: m == "attn")  # Attn after ELDEN, to share its model
     for name in order:
         torch.manual_seed(cfg.seed)
@@ -155,18 +167,9 @@ def run_detection(
         log = method.log.to_dict() if method.log is not None else {}
         results[name] = MethodResult(name, metrics, log, secs, (fpr, tpr), shared)
         trained[name] = method
-    results = {k: results[k] for k in cfg.methods}
-    res = DetectionResult(
-        data.meta.get("env_id"),
-        data.spec.names,
-        {"train": len(train), "val": len(val), "test": len(test)},
-        cfg,
-        results,
-        trained,
-    )
-    if out_dir is not None:
-        write_reports(res, out_dir)
-    return res
+        if out_dir is not None:  # after every method: an interrupted run keeps the finished ones
+            write_reports(result_so_far(), out_dir)
+    return result_so_far()
 
 
 def format_table(result: DetectionResult) -> str:

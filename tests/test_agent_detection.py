@@ -142,3 +142,31 @@ def test_paper_reference_matches_the_task_not_the_namespace():
     assert paper_reference("elden_kitchen/CarWash-v0") == ("carwash", 0.78, 0.66)
     assert paper_reference("elden_kitchen/Minecraft2D-v0") is None  # not in Table 3
     assert paper_reference("synthetic") is None and paper_reference(None) is None
+
+
+def test_a_run_stopped_in_a_later_method_keeps_the_finished_methods_reports(tmp_path, monkeypatch):
+    import elden_kitchen.agent.detection as detection
+
+    real = detection.make_method
+
+    def make(name, *args, **kw):
+        method = real(name, *args, **kw)
+        if name == "pcmi":
+
+            def interrupted(*a, **k):
+                raise KeyboardInterrupt  # as a Ctrl-C during pCMI's training
+
+            method.fit = interrupted
+        return method
+
+    monkeypatch.setattr(detection, "make_method", make)
+    data = make_synthetic_dataset(1500, seed=0)
+    cfg = DetectionConfig(
+        methods=("elden", "pcmi"), dynamics=DynamicsConfig.grid(n_batches=10, ensemble_size=2)
+    )
+    with pytest.raises(KeyboardInterrupt):
+        run_detection(data, cfg, out_dir=tmp_path, progress=False)
+    report = json.loads((tmp_path / "detection.json").read_text())
+    assert list(report["methods"]) == ["elden"]
+    assert "| elden |" in (tmp_path / "detection.md").read_text()
+    assert (tmp_path / "roc.png").is_file() and (tmp_path / "elden.pt").is_file()
