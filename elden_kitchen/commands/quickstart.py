@@ -27,7 +27,7 @@ class Config:
     method: Literal["elden", "curiosity", "disagreement", "cai", "none"] = field(
         default="none", metadata={"help": "intrinsic reward (none: PPO alone)"}
     )
-    steps: int = field(default=60_000, metadata={"help": "environment steps (2-3 min for none here)"})
+    steps: int = field(default=60_000, metadata={"help": "environment steps (about 1 min for none here)"})
     seed: int = field(default=0, metadata={"help": "seed of training and of the evaluation episodes"})
     episodes: int = field(default=100, metadata={"help": "evaluation episodes per policy"})
     env: str = field(default=QUICK_ENV, metadata={"help": "registered env id"})
