@@ -265,3 +265,27 @@ def make_synthetic_dataset(
         progress=progress,
         env_id="synthetic" if not config else f"synthetic{config}",
     )
+
+
+def random_transitions(
+    spec: SpecView, n: int, seed: int = 0, noise: float = 0.1
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """n random raw (obs, action, next_obs) that respect the spec's variable kinds: continuous
+    slots standard normal with next = obs + N(0, noise), categorical ones uniform classes (next
+    drawn independently), actions uniform. No dynamics: for shapes, timing and gradient checks."""
+    rng = np.random.default_rng(seed)
+    obs, nxt = [], []
+    for f in spec.factors:
+        for v in f.variables:
+            if v.kind == "continuous":
+                x = rng.normal(size=(n, v.size))
+                obs.append(x)
+                nxt.append(x + rng.normal(0, noise, x.shape))
+            else:
+                obs.append(rng.integers(0, v.n_classes, (n, 1)).astype(float))
+                nxt.append(rng.integers(0, v.n_classes, (n, 1)).astype(float))
+    if spec.action_n:
+        act = rng.integers(0, spec.action_n, n)
+    else:
+        act = rng.uniform(-1, 1, (n, spec.action_size)).astype(np.float32)
+    return np.concatenate(obs, 1).astype(np.float32), act, np.concatenate(nxt, 1).astype(np.float32)

@@ -25,7 +25,7 @@ from elden_kitchen.agent.config import DynamicsConfig
 from elden_kitchen.agent.data import TransitionDataset
 from elden_kitchen.agent.method import Elden
 from elden_kitchen.agent.spec import FactorView, SpecView, VariableView
-from elden_kitchen.agent.synthetic import synthetic_spec
+from elden_kitchen.agent.synthetic import random_transitions, synthetic_spec
 from elden_kitchen.agent.training import EncodedData, Trainer
 
 
@@ -45,22 +45,6 @@ def kitchen_shaped_spec() -> SpecView:
         action_n=9,
         action_size=0,
     )
-
-
-def random_transitions(spec: SpecView, n: int, seed: int = 0):
-    rng = np.random.default_rng(seed)
-    cols, nxt = [], []
-    for f in spec.factors:
-        for v in f.variables:
-            if v.kind == "continuous":
-                x = rng.normal(size=(n, v.size))
-                cols.append(x)
-                nxt.append(x + rng.normal(0, 0.05, x.shape))
-            else:
-                cols.append(rng.integers(0, v.n_classes, (n, 1)).astype(float))
-                nxt.append(rng.integers(0, v.n_classes, (n, 1)).astype(float))
-    act = rng.integers(0, spec.action_n, n) if spec.action_n else rng.uniform(-1, 1, (n, spec.action_size))
-    return np.concatenate(cols, 1).astype(np.float32), act, np.concatenate(nxt, 1).astype(np.float32)
 
 
 def _median_seconds(fn, repeats: int) -> float:
@@ -112,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         spec, name = kitchen_shaped_spec(), "kitchen-shaped spec"
     cfg = (DynamicsConfig.grid() if a.preset == "grid" else DynamicsConfig()).replace(device=a.device)
-    obs, act, nxt = random_transitions(spec, max(a.batch, 256))
+    obs, act, nxt = random_transitions(spec, max(a.batch, 256), noise=0.05)
     elden = Elden(spec, cfg, seed=0)
     pcmi = PCMI(spec, cfg, seed=0)
     for m in (elden, pcmi):

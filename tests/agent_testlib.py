@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from elden_kitchen.agent.config import DynamicsConfig
 from elden_kitchen.agent.spec import FactorView, SpecView, VariableView
+from elden_kitchen.agent.synthetic import random_transitions
 
 
 def mixed_spec(action_n: int = 4, action_size: int = 0) -> SpecView:
@@ -39,19 +38,4 @@ def tiny_config(**kw) -> DynamicsConfig:
 
 def random_batch(spec: SpecView, b: int, seed: int = 0):
     """Random raw (obs, action, next_obs) that respect the spec's variable kinds."""
-    rng = np.random.default_rng(seed)
-    obs, nxt = [], []
-    for f in spec.factors:
-        for v in f.variables:
-            if v.kind == "continuous":
-                x = rng.normal(size=(b, v.size))
-                obs.append(x)
-                nxt.append(x + rng.normal(0, 0.1, x.shape))
-            else:
-                obs.append(rng.integers(0, v.n_classes, (b, 1)).astype(float))
-                nxt.append(rng.integers(0, v.n_classes, (b, 1)).astype(float))
-    if spec.action_n:
-        act = rng.integers(0, spec.action_n, b)
-    else:
-        act = rng.uniform(-1, 1, (b, spec.action_size)).astype(np.float32)
-    return np.concatenate(obs, 1).astype(np.float32), act, np.concatenate(nxt, 1).astype(np.float32)
+    return random_transitions(spec, b, seed=seed, noise=0.1)
