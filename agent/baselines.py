@@ -138,14 +138,11 @@ def _logistic_noise(shape: torch.Size, gen: torch.Generator, ref: Tensor) -> Ten
 
 
 class _Masked(DetectionMethod):
-    def __init__(
-        self,
-        spec: FactorSpecLike | Any,
-        config: DynamicsConfig | None = None,
-        baseline: BaselineConfig | None = None,
-        seed: int = 0,
-    ):
-        super().__init__(spec, config, baseline, seed)
+    """A learned mask trained with the model: `_masking` turns the token features into the head's
+    mask arguments and the mask's regularizer; the loss around it is shared."""
+
+    def __init__(self, *args: Any, **kw: Any):
+        super().__init__(*args, **kw)
         self._gen = torch.Generator().manual_seed(self.seed + 7919)
 
     @property
@@ -157,6 +154,25 @@ class _Masked(DetectionMethod):
         reg = window_schedule(bc.mask_anneal, n_batches, bc.mask_reg)
         tau = LinearSchedule(0, max(n_batches, 1), bc.gumbel_tau[1], start_value=bc.gumbel_tau[0])
         return reg, tau
+
+    def _masking(self, g: Tensor, ctx: StepContext, tau: float) -> tuple[dict[str, Any], Tensor]:
+        """Token features (E, B, N, T, F) -> (keyword arguments of `net.head`, regularizer (E,))."""
+        raise NotImplementedError
+
+    def loss(self, x: Tensor, targets: Targets, ctx: StepContext) -> tuple[Tensor, dict[str, float]]:
+        reg_s, tau_s = self._schedules(ctx.n_batches)
+        m = self.model
+        g = m.net.features(m.per_channel(x, m.config.ensemble_size, m.layout.n))
+        head_kw, reg = self._masking(g, ctx, tau_s(ctx.step))
+        total = nll_total(m.nll(m.net.head(g, **head_kw).raw, targets))
+        coef = reg_s(ctx.step)
+        e = m.config.ensemble_size
+        return total + coef * reg, {"nll": float(total.detach()) / e, "mask": float(reg.detach()) / e}
+
+    def _features(self, obs: Any, action: Any) -> Tensor:
+        """The token features of raw (obs, action), one copy per child: (E, B, N, T, F)."""
+        m = self.model
+        return m.net.features(m.per_channel(m.encode(obs, action), m.config.ensemble_size, m.layout.n))
 
 
 class InputMask(_Masked):
@@ -171,29 +187,19 @@ class InputMask(_Masked):
     def _logits(self, g: Tensor) -> Tensor:
         return self.mask_net(g).squeeze(-1)  # (E, B, N, T)
 
-    def loss(self, x: Tensor, targets: Targets, ctx: StepContext) -> tuple[Tensor, dict[str, float]]:
-        reg_s, tau_s = self._schedules(ctx.n_batches)
-        m = self.model
-        g = m.net.features(m.per_channel(x, m.config.ensemble_size, m.layout.n))
+    def _masking(self, g: Tensor, ctx: StepContext, tau: float) -> tuple[dict[str, Any], Tensor]:
         logits = self._logits(g)
-        soft = torch.sigmoid((logits + _logistic_noise(logits.shape, ctx.gen, logits)) / tau_s(ctx.step))
+        soft = torch.sigmoid((logits + _logistic_noise(logits.shape, ctx.gen, logits)) / tau)
         mask = (soft > 0.5).to(soft) + soft - soft.detach()  # hard, straight-through
-        own = _self_eye(m, x.device)
+        own = _self_eye(self.model, g.device)
         mask = torch.where(own, 1.0, mask)
-        raw = m.net.head(g, feature_scale=mask).raw
-        total = nll_total(m.nll(raw, targets))
         prob = torch.sigmoid(logits).masked_fill(own, 0.0)
-        reg = prob.sum((-1, -2)).mean(1).sum(0)
-        coef = reg_s(ctx.step)
-        e = m.config.ensemble_size
-        return total + coef * reg, {"nll": float(total.detach()) / e, "mask": float(reg.detach()) / e}
+        return {"feature_scale": mask}, prob.sum((-1, -2)).mean(1).sum(0)
 
     @torch.no_grad()
     def member_scores(self, obs: Any, action: Any, next_obs: Any = None) -> Tensor:
-        m = self.model
-        x = m.per_channel(m.encode(obs, action), m.config.ensemble_size, m.layout.n)
-        p = torch.sigmoid(self._logits(m.net.features(x)))
-        p = torch.where(_self_eye(m, p.device), 1.0, p)
+        p = torch.sigmoid(self._logits(self._features(obs, action)))
+        p = torch.where(_self_eye(self.model, p.device), 1.0, p)
         return p.permute(1, 0, 2, 3)
 
 
@@ -225,27 +231,17 @@ class AttnMask(_Masked):
         d = self.model.net.diag
         return {"bias_self": bias, "bias_read": bias[:, :, d, d].unsqueeze(-2)}
 
-    def loss(self, x: Tensor, targets: Targets, ctx: StepContext) -> tuple[Tensor, dict[str, float]]:
-        reg_s, tau_s = self._schedules(ctx.n_batches)
-        m = self.model
-        g = m.net.features(m.per_channel(x, m.config.ensemble_size, m.layout.n))
+    def _masking(self, g: Tensor, ctx: StepContext, tau: float) -> tuple[dict[str, Any], Tensor]:
         k = self._kernel(g).clamp(1e-6, 1 - 1e-6)
         logit = torch.log(k) - torch.log1p(-k)
-        mask = torch.sigmoid((logit + _logistic_noise(k.shape, ctx.gen, k)) / tau_s(ctx.step))
-        raw = m.net.head(g, **self._biases(mask)).raw
-        total = nll_total(m.nll(raw, targets))
-        t = m.layout.t
-        off = ~torch.eye(t, dtype=torch.bool, device=x.device)
-        reg = (k * off).sum((-1, -2, -3)).mean(1).sum(0)
-        coef = reg_s(ctx.step)
-        e = m.config.ensemble_size
-        return total + coef * reg, {"nll": float(total.detach()) / e, "mask": float(reg.detach()) / e}
+        mask = torch.sigmoid((logit + _logistic_noise(k.shape, ctx.gen, k)) / tau)
+        off = ~torch.eye(self.model.layout.t, dtype=torch.bool, device=g.device)
+        return self._biases(mask), (k * off).sum((-1, -2, -3)).mean(1).sum(0)
 
     @torch.no_grad()
     def member_scores(self, obs: Any, action: Any, next_obs: Any = None) -> Tensor:
         m = self.model
-        x = m.per_channel(m.encode(obs, action), m.config.ensemble_size, m.layout.n)
-        k = self._kernel(m.net.features(x))  # (E, B, N, T, T)
+        k = self._kernel(self._features(obs, action))  # (E, B, N, T, T)
         t = m.layout.t
         eye = torch.eye(t, dtype=torch.bool, device=k.device)
         hop = torch.where(eye, 1.0, k)  # a self-attention layer also passes a token's own feature
