@@ -11,11 +11,26 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar
 
 from .errors import AgentConfigError
 
 PAPER_BATCHES = 500_000
+
+
+C = TypeVar("C")
+
+
+def config_from_dict(cls: type[C], d: dict[str, Any], tuple_fields: tuple[str, ...] = ()) -> C:
+    """A frozen config dataclass from its `to_dict()` (e.g. read back from JSON): unknown keys are an
+    AgentConfigError naming the valid ones; `tuple_fields` (lists after a JSON round trip) become
+    tuples again."""
+    known = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(d) - known)
+    if unknown:
+        raise AgentConfigError(f"unknown {cls.__name__} fields {unknown}; valid: {sorted(known)}")
+    kw = {k: tuple(v) if k in tuple_fields else v for k, v in d.items()}
+    return cls(**kw)
 
 
 @dataclass(frozen=True)
@@ -195,15 +210,7 @@ class DynamicsConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> DynamicsConfig:
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise AgentConfigError(f"unknown DynamicsConfig fields {unknown}; valid: {sorted(known)}")
-        kw = dict(d)
-        for k in ("encoder_mlp", "post_attn_mlp", "lam_anneal"):
-            if k in kw:
-                kw[k] = tuple(kw[k])
-        return cls(**kw)
+        return config_from_dict(cls, d, ("encoder_mlp", "post_attn_mlp", "lam_anneal"))
 
 
 @dataclass(frozen=True)

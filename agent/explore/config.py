@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+from ..config import config_from_dict
 from ..errors import AgentConfigError
 
 Method = Literal["elden", "curiosity", "disagreement", "cai", "none"]
@@ -205,14 +206,7 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise AgentConfigError(f"unknown TrainConfig fields {unknown}; valid: {sorted(known)}")
-        kw = dict(d)
-        if "net_arch" in kw:
-            kw["net_arch"] = tuple(kw["net_arch"])
-        return cls(**kw)
+        return config_from_dict(cls, d, ("net_arch",))
 
     def differences(self, other: TrainConfig, ignore: frozenset[str] = RESUMABLE_CHANGES) -> dict[str, Any]:
         """{field: (self's value, other's value)} for the fields that differ, except `ignore`d ones."""
