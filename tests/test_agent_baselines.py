@@ -9,13 +9,7 @@ from elden_kitchen.agent.baselines import METHODS, PCMI, Attn, AttnMask, InputMa
 from elden_kitchen.agent.errors import AgentConfigError
 from elden_kitchen.agent.training import StepContext
 
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _method(name, spec=None, **cfg):

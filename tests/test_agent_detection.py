@@ -4,7 +4,6 @@ import json
 
 import numpy as np
 import pytest
-import torch
 
 from elden_kitchen.agent.config import DynamicsConfig
 from elden_kitchen.agent.detection import DetectionConfig, format_table, run_detection
@@ -12,13 +11,7 @@ from elden_kitchen.agent.errors import AgentConfigError
 from elden_kitchen.agent.synthetic import make_synthetic_dataset
 from elden_kitchen.cli import main
 
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def test_elden_and_pcmi_recover_the_synthetic_local_graph():

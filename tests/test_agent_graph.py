@@ -14,13 +14,7 @@ from elden_kitchen.agent.graph import (
 )
 from elden_kitchen.agent.model import EnsembleDynamics
 
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _model(spec, seed=1):

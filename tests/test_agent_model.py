@@ -12,13 +12,7 @@ from elden_kitchen.agent.method import Elden
 from elden_kitchen.agent.model import EnsembleDynamics
 from elden_kitchen.agent.training import Trainer, jacobian_penalty
 
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _fitted(spec=None, seed=0, **cfg):
