@@ -168,7 +168,7 @@ def run_detection(
         results[name] = MethodResult(name, metrics, log, secs, (fpr, tpr), shared)
         trained[name] = method
         if out_dir is not None:  # after every method: an interrupted run keeps the finished ones
-            write_reports(result_so_far(), out_dir)
+            write_reports(result_so_far(), out_dir, save_model=name == "elden")  # the model once
     return result_so_far()
 
 
@@ -209,8 +209,10 @@ def _reference(env_id: str | None) -> str:
     return f"\nPaper (Table 3, ELDEN, best lambda) on {name}: ROC AUC {auc:.2f}, F1 {f1:.2f}.\n"
 
 
-def write_reports(result: DetectionResult, out_dir: str | os.PathLike[str]) -> dict[str, Path]:
-    """detection.json, detection.md, roc.png and elden.pt (when ELDEN ran) in out_dir."""
+def write_reports(
+    result: DetectionResult, out_dir: str | os.PathLike[str], save_model: bool = True
+) -> dict[str, Path]:
+    """detection.json, detection.md, roc.png and, with `save_model`, elden.pt (when ELDEN ran) in out_dir."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"json": out / "detection.json", "markdown": out / "detection.md", "plot": out / "roc.png"}
@@ -227,7 +229,7 @@ def write_reports(result: DetectionResult, out_dir: str | os.PathLike[str]) -> d
     )
     atomic_write_bytes(paths["markdown"], md.encode())
     plot_roc(result, paths["plot"])
-    if "elden" in result.trained:
+    if save_model and "elden" in result.trained:
         paths["model"] = result.trained["elden"].model.save(out / "elden.pt")
     return paths
 

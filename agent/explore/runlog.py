@@ -18,12 +18,13 @@ Columns of `progress.csv` (one row per rollout, `step` = env steps so far, over 
 from __future__ import annotations
 
 import csv
+import io
 import math
 import os
 from pathlib import Path
 from typing import Any
 
-from ..atomic import save_figure
+from ..atomic import atomic_write_text, save_figure
 
 COLUMNS: tuple[str, ...] = (
     "step", "episodes", "success_rate", "normalized_stage", "ext_return", "int_return", "ep_length",
@@ -63,14 +64,13 @@ class CsvLog:
     def truncate(self, step: int) -> None:
         """Keep only rows with step <= `step` (rows a killed run wrote after its last checkpoint)."""
         rows = read_csv(self.path)
-        tmp = self.path.with_name(self.path.name + ".tmp")
-        with tmp.open("w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(COLUMNS)
-            for r in rows:
-                if r["step"] <= step:
-                    w.writerow([_format(r.get(c)) for c in COLUMNS])
-        os.replace(tmp, self.path)
+        buf = io.StringIO(newline="")
+        w = csv.writer(buf)
+        w.writerow(COLUMNS)
+        for r in rows:
+            if r["step"] <= step:
+                w.writerow([_format(r.get(c)) for c in COLUMNS])
+        atomic_write_text(self.path, buf.getvalue())
 
 
 def read_csv(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
