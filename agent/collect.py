@@ -39,15 +39,22 @@ def env_aliases() -> dict[str, Callable[[], Any]]:
     return ENV_ALIASES
 
 
-def make_env(env: str | Callable[[], Any] | Any) -> Any:
-    """An env from a registered Gymnasium id, an alias ("synthetic"), a factory or an env."""
+def make_env(env: str | Callable[[], Any] | Any, env_kwargs: Mapping[str, Any] | None = None) -> Any:
+    """An env from a registered Gymnasium id (made with `env_kwargs`), an alias ("synthetic"), a factory
+    or an env."""
+    if env_kwargs and not isinstance(env, str):
+        raise AgentConfigError(
+            "env_kwargs apply to a registered env id; pass a factory or an env already made"
+        )
     if isinstance(env, str):
         if env in env_aliases():
+            if env_kwargs:
+                raise AgentConfigError(f"env {env!r} takes no arguments, got {sorted(env_kwargs)}")
             return ENV_ALIASES[env]()
         import gymnasium as gym
 
         try:
-            return gym.make(env)
+            return gym.make(env, **dict(env_kwargs or {}))
         except gym.error.Error as e:
             raise AgentConfigError(
                 f"cannot make env {env!r} ({e}); use a registered Gymnasium id (import the package "
@@ -81,13 +88,16 @@ def collect(
     out: str | None = None,
     env_id: str | None = None,
     variable_level: bool = False,
+    env_kwargs: Mapping[str, Any] | None = None,
 ) -> TransitionDataset:
     """Run the env's scripted policy (with random actions mixed in) for `max_transitions` steps.
 
     Seeding: the first `reset(seed=seed)` seeds the env, `action_space.seed(seed)` the random
     actions, and a numpy Generator(seed) the coin flips, so two calls with the same seed give the
     same dataset. The last episode may be cut at `max_transitions`. Saved to `out` when given.
-    `variable_level` is reserved for variable-level labels, which no env provides yet.
+    `variable_level` is reserved for variable-level labels, which no env provides yet. `env_kwargs`
+    are passed to `gymnasium.make` (e.g. `{"labels": "counterfactual"}` for Kitchen-v0) and recorded
+    in the dataset's metadata.
     """
     if max_transitions < 1:
         raise AgentConfigError(f"max_transitions must be >= 1, got {max_transitions}")
@@ -98,7 +108,7 @@ def collect(
             "variable_level=True: no env provides variable-level labels yet; collect at factor level"
         )
     name = env_id or (env if isinstance(env, str) else None)
-    e = make_env(env)
+    e = make_env(env, env_kwargs)
     owned = e is not env
     base = e.unwrapped
     if not hasattr(base, "factor_spec") or not hasattr(base, "make_scripted_policy"):
@@ -169,6 +179,7 @@ def collect(
         "random_actions": n_random,
         "episodes": episode,
         "level": "factor",
+        "env_kwargs": dict(env_kwargs or {}),
     }
     data = TransitionDataset.from_arrays(
         spec_to_dict(base.factor_spec), obs_buf, act_buf, next_buf, deps_buf, ep_buf, meta

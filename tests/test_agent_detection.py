@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+from elden_kitchen.agent.collect import collect
 from elden_kitchen.agent.config import DynamicsConfig
 from elden_kitchen.agent.detection import DetectionConfig, format_table, run_detection
 from elden_kitchen.agent.errors import AgentConfigError
@@ -111,6 +112,32 @@ def test_eval_detection_rejects_bad_flags(tmp_path, capsys):
     assert "no dataset file" in capsys.readouterr().err
     assert main(["eval-detection", "--env", "synthetic", "--methods", "cdl"]) == 2
     assert "unknown methods ['cdl']; valid methods: elden, pcmi" in capsys.readouterr().err
+
+
+def test_eval_detection_labels_are_kitchen_only_and_counterfactual_by_default(capsys):
+    from elden_kitchen.commands.eval_detection import Config
+
+    assert Config(env="elden_kitchen/Kitchen-v0").labels is None  # counterfactual when collecting
+    assert main(["eval-detection", "--env", "synthetic", "--labels", "rules"]) == 2
+    assert "--labels applies to elden_kitchen/Kitchen-v0; 'synthetic' has one kind of label" in (
+        capsys.readouterr().err
+    )
+
+
+def test_collect_passes_env_kwargs_and_records_them():
+    import elden_kitchen  # noqa: F401
+
+    data = collect(
+        "elden_kitchen/Kitchen-v0",
+        max_transitions=2,
+        random_fraction=0.0,
+        progress=False,
+        env_kwargs={"labels": "counterfactual"},
+    )
+    assert data.meta["env_kwargs"] == {"labels": "counterfactual"}
+    assert data.deps.shape == (2, 7, 8)
+    with pytest.raises(AgentConfigError, match="env 'synthetic' takes no arguments"):
+        collect("synthetic", max_transitions=2, progress=False, env_kwargs={"labels": "rules"})
 
 
 def test_detection_config_validates():

@@ -5,6 +5,10 @@ Collects a dataset with the scripted policy of `--env` (a registered id such as
 trains ELDEN, pCMI, Attn, Input Mask and Attn Mask with one seed, and writes to `--out`:
 `detection.json`, `detection.md` (the table, also printed), `roc.png`, `elden.pt`, and the
 collected `dataset.npz`. `--paper` restores the paper's 500K transitions and 500K batches.
+
+Kitchen-v0 datasets carry counterfactual labels by default (`--labels counterfactual`: the ground truth
+that means what the detectors estimate, `elden_kitchen.counterfactual`; about 30 skill re-runs per
+transition); `--labels rules` collects the fast rule labels. Other envs have one kind of label.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from typing import Literal
 from ..errors import ConfigError
 
 _METHODS = ("elden", "pcmi", "attn", "input_mask", "attn_mask")
+_LABELLED_ENVS = ("elden_kitchen/Kitchen-v0",)  # envs with a `labels` argument
 
 
 @dataclass(frozen=True)
@@ -47,6 +52,14 @@ class Config:
     random_fraction: float = field(
         default=0.2, metadata={"help": "fraction of random actions while collecting"}
     )
+    labels: Literal["counterfactual", "rules"] | None = field(
+        default=None,
+        metadata={
+            "help": "ground truth of a Kitchen-v0 dataset: 'counterfactual' (default) or 'rules' (fast); "
+            "other envs have one kind",
+            "choices": ["counterfactual", "rules"],
+        },
+    )
     ensemble: int | None = field(default=None, metadata={"help": "ensemble size (default 5)"})
     paper: bool = field(
         default=False, metadata={"help": "the paper's budget: 500K transitions and 500K batches"}
@@ -67,6 +80,13 @@ class Config:
             raise ConfigError(f"--steps must be >= 1, got {self.steps}")
         if self.transitions < 10:
             raise ConfigError(f"--transitions must be >= 10, got {self.transitions}")
+        if self.labels is not None and self.labels not in ("counterfactual", "rules"):
+            raise ConfigError(f"--labels must be 'counterfactual' or 'rules', got {self.labels!r}")
+        if self.labels is not None and self.env is not None and self.env not in _LABELLED_ENVS:
+            raise ConfigError(
+                f"--labels applies to {', '.join(_LABELLED_ENVS)}; {self.env!r} has one kind of label: "
+                "leave --labels out"
+            )
         if self.threads < 1:
             raise ConfigError(f"--threads must be >= 1, got {self.threads}")
 
@@ -111,6 +131,7 @@ def run(config: Config) -> int:
                 random_fraction=config.random_fraction,
                 seed=config.seed,
                 progress=config.progress,
+                env_kwargs={"labels": config.labels or "counterfactual"} if env in _LABELLED_ENVS else None,
             )
             data.save(out / "dataset.npz")
         det = DetectionConfig(methods=tuple(config.methods), dynamics=dyn, seed=config.seed)

@@ -19,6 +19,9 @@ from ..sim import KitchenSim
 from ..task import STAGES, Predicates, normalized_stage
 
 _RENDER_CAMERAS = ("overview", "front", "stove/stove_close")
+LABELS = ("rules", "counterfactual")
+"""What `info["local_dependencies"]` means: "rules" (the fast default, `elden_kitchen.dependencies`) or
+"counterfactual" (re-simulated interventions, `elden_kitchen.counterfactual`)."""
 
 
 @dataclass(frozen=True)
@@ -30,6 +33,11 @@ class KitchenEnvConfig:
     end_on_failure: end the episode (terminated) when the meatball is overcooked; by default the
         episode goes on, unsolvable, as in the paper
     variable_level: also put the variable-level dependency matrix in `info["local_dependencies_variables"]`
+    labels: what `info["local_dependencies"]` holds: "rules" (default: derived from the contacts, motion
+        and state machines of the skill, `elden_kitchen.dependencies`) or "counterfactual" (Kitchen-v0
+        only: the skill re-run from the saved pre-step state with each parent intervened on,
+        `elden_kitchen.counterfactual`; about 30 re-runs per step, the rule labels then in
+        `info["local_dependencies_rules"]`)
     render_size: (height, width) of `render()` frames [px]
     render_camera: camera of `render()`: "overview", "front" or "stove/stove_close"
     """
@@ -38,10 +46,16 @@ class KitchenEnvConfig:
     layout: LayoutParams | None = None
     end_on_failure: bool = False
     variable_level: bool = False
+    labels: str = "rules"
     render_size: tuple[int, int] = (240, 320)
     render_camera: str = "overview"
 
     def __post_init__(self) -> None:
+        if self.labels not in LABELS:
+            raise ConfigError(
+                f"labels must be 'rules' (the fast default) or 'counterfactual' (re-simulated "
+                f"interventions, ~30x a step's cost), got {self.labels!r}"
+            )
         h, w = self.render_size
         if not (16 <= h <= 960 and 16 <= w <= 1280):
             raise ConfigError(
@@ -236,9 +250,24 @@ class KitchenEnv(_KitchenBase):
     `variable_level=True`, `local_dependencies_variables` (D, D + 1) too. After a MuJoCo instability
     the episode ends with `info["physics_error"]`; `reset()` starts cleanly.
 
+    ## Counterfactual labels (`labels="counterfactual"`)
+    The paper's local definition, answered by re-simulation (`elden_kitchen.counterfactual`): from the
+    saved pre-step state, each parent is intervened on and the skill re-run; child j <- parent i when
+    any valid intervention of i changes j's next value beyond the tolerance. Interventions: positions
+    shifted 1 cm and 4 cm horizontally (eef through the arm's joints; fixtures by their frame), the
+    gripper opening by 5 and 20 mm, the switch angle by 0.02 and 0.4 rad toward the other side, melt and
+    heat by 0.02 and 0.2 (and the butter to melted), every other class of the categorical variables
+    (stove on, meatball status), and the action: every other skill. An intervention that makes a moved
+    body penetrate another more than 1 mm deeper is rejected (the next direction is tried); a held
+    object moves with the hand; melted butter is part of the pot. Tolerances on the next value:
+    position 2 mm, orientation 0.02 rad, opening 1 mm, switch angle 0.01 rad, melt/cook/heat 0.01,
+    categorical: any change. Deterministic (no randomness), exact restores (an unintervened re-run is
+    bit for bit the factual step), about 30 re-runs per step; the rule labels are then in
+    `info["local_dependencies_rules"]`. For evaluation only.
+
     ## Arguments
-    See `KitchenEnvConfig`: `cooking`, `layout`, `end_on_failure`, `variable_level`, `render_size`,
-    `render_camera`; and `render_mode=None | "rgb_array"`. Unknown keywords raise `ConfigError`
+    See `KitchenEnvConfig`: `cooking`, `layout`, `end_on_failure`, `variable_level`, `labels`
+    ("rules" or "counterfactual"), `render_size`, `render_camera`; and `render_mode=None | "rgb_array"`. Unknown keywords raise `ConfigError`
     naming the valid ones.
 
     ## Version history
@@ -254,6 +283,11 @@ class KitchenEnv(_KitchenBase):
         self.n_actions = len(SKILL_NAMES)
         self.action_space = spaces.Discrete(self.n_actions)
         self.skills = KitchenSkills(self.sim)
+        self._labeller = None
+        if config.labels == "counterfactual":
+            from ..counterfactual import CounterfactualLabeller
+
+            self._labeller = CounterfactualLabeller(self.sim, self.skills, self.factor_spec, self.n_actions)
 
     def make_scripted_policy(self):
         """The oracle (`elden_kitchen.policy.ScriptedPolicy`) bound to this env's simulation:
@@ -309,6 +343,7 @@ class KitchenEnv(_KitchenBase):
         obs_before = self._last_obs
         flat_before = self.factor_spec.flatten(obs_before)
         held_before = self.skills.held()
+        before = self.sim.get_state() if self._labeller is not None else None
         self._tracker.begin()
         try:
             result = self.skills.run(index)
@@ -321,8 +356,13 @@ class KitchenEnv(_KitchenBase):
             self._targets(index, held_before, self.skills.held()),
             carried=(held_before,) if held_before else (),
         )
+        rules = deps
+        if self._labeller is not None and before is not None:
+            deps = self._labeller.label(before, index, obs_before).matrix
         pred = self.sim.predicates
         info = self._info(pred, deps, flat_before, self.factor_spec.flatten(obs))
+        if self._labeller is not None:
+            info["local_dependencies_rules"] = rules
         info["skill"] = {
             "name": self.skill_names[index],
             "success": bool(result.success),
@@ -366,6 +406,11 @@ class KitchenLowLevelEnv(_KitchenBase):
         from ..kitchen_skills import KitchenSkills
 
         config = KitchenEnvConfig.from_kwargs("KitchenLowLevel-v0", kwargs)
+        if config.labels != "rules":
+            raise ConfigError(
+                "KitchenLowLevel-v0 has rule labels only (labels='rules'); counterfactual labels re-run "
+                "Kitchen-v0's skills: use elden_kitchen/Kitchen-v0"
+            )
         if not (math.isfinite(max_speed) and 0 < max_speed <= 1.0):
             raise ConfigError(f"max_speed must be in (0, 1] m/s, got {max_speed}")
         super().__init__(render_mode, config, {"action_size": 4})

@@ -1,0 +1,212 @@
+"""Counterfactual labels (`labels="counterfactual"`): exact restores, determinism, and hand-built scenes
+whose answer is known."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from test_sim import LAYOUT, butter_in_pot, pot_on_burner, set_switch
+
+import elden_kitchen  # noqa: F401
+from elden_kitchen.cooking import KitchenState
+from elden_kitchen.counterfactual import TOLERANCES, CounterfactualLabeller
+from elden_kitchen.dependencies import ACTION, F
+from elden_kitchen.errors import ConfigError
+from elden_kitchen.kitchen_skills import (
+    DROP,
+    GRASP,
+    MOVE_TO_BUTTER,
+    MOVE_TO_POT_HANDLE,
+    MOVE_TO_STOVE,
+    MOVE_TO_SWITCH,
+    TOGGLE,
+)
+
+
+def _env(labels="counterfactual"):
+    env = gym.make("elden_kitchen/Kitchen-v0", labels=labels).unwrapped
+    env.reset(seed=0)
+    env.sim.reset(layout=LAYOUT)
+    env._last_obs = env._observe(fresh=True)
+    return env
+
+
+def _edges(m) -> set[str]:
+    names = (*F, "action")
+    return {f"{names[c]}<-{names[p]}" for c, p in zip(*np.nonzero(m))}
+
+
+def _step(env, action):
+    _, _, _, _, info = env.step(action)
+    return _edges(info["local_dependencies"])
+
+
+def test_labels_argument_is_validated_with_one_clear_error():
+    with pytest.raises(
+        ConfigError, match=r"labels must be 'rules'.*or 'counterfactual'.*got 'counterfactuals'"
+    ):
+        gym.make("elden_kitchen/Kitchen-v0", labels="counterfactuals")
+    with pytest.raises(ConfigError, match="KitchenLowLevel-v0 has rule labels only"):
+        gym.make("elden_kitchen/KitchenLowLevel-v0", labels="counterfactual")
+
+
+def test_rules_stay_the_default_and_counterfactual_keeps_them_beside():
+    env = gym.make("elden_kitchen/Kitchen-v0").unwrapped
+    assert env.config.labels == "rules" and env._labeller is None
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(DROP)
+    assert "local_dependencies_rules" not in info
+    cf = _env()
+    _, _, _, _, info = cf.step(DROP)
+    assert info["local_dependencies"].shape == info["local_dependencies_rules"].shape == (7, 8)
+
+
+@pytest.mark.parametrize("actions", [(MOVE_TO_BUTTER, GRASP), (MOVE_TO_SWITCH, TOGGLE), (DROP,)])
+def test_an_unintervened_rerun_reproduces_the_factual_next_state_bit_for_bit(actions):
+    env = _env()
+    lab: CounterfactualLabeller = env._labeller
+    for a in actions:
+        before, prev = env.sim.get_state(), env._last_obs
+        obs, *_ = env.step(a)
+        after = env.sim.get_state()
+        raw = lab.rerun(before, a, None, prev)
+        assert raw is not None
+        assert env.sim.get_state() == after  # the whole simulation, not only the observation
+        factual = env._observe()
+        assert all(np.array_equal(raw[k], factual[k]) for k in factual)
+        env.sim.set_state(after)
+
+
+def test_counterfactual_labels_leave_the_trajectory_unchanged():
+    """Labelling re-runs the skill many times; the env must continue exactly as without labels."""
+    runs = []
+    for labels in ("rules", "counterfactual"):
+        env = gym.make("elden_kitchen/Kitchen-v0", labels=labels).unwrapped
+        obs, _ = env.reset(seed=3)
+        out = [obs]
+        for a in (MOVE_TO_POT_HANDLE, GRASP, MOVE_TO_STOVE, DROP):
+            obs, *_ = env.step(a)
+            out.append(obs)
+        runs.append(out)
+    for a, b in zip(*runs):
+        assert all(np.array_equal(a[k], b[k]) for k in a)
+
+
+def test_same_seed_same_labels():
+    labels = []
+    for _ in range(2):
+        env = gym.make("elden_kitchen/Kitchen-v0", labels="counterfactual").unwrapped
+        env.reset(seed=7)
+        labels.append([env.step(a)[4]["local_dependencies"] for a in (MOVE_TO_BUTTER, GRASP)])
+    assert all(np.array_equal(x, y) for x, y in zip(*labels))
+
+
+def test_butter_on_the_counter_alone_depends_on_nothing_and_moves_nothing():
+    env = _env()
+    edges = _step(env, DROP)  # an empty-hand wait at home
+    assert not {e for e in edges if e.startswith("butter<-") or e.endswith("<-butter")}
+    # the hand's next pose depends on the skill (another one would move it), which a wait shows
+    assert "eef<-action" in edges
+
+
+def test_move_to_butter_depends_on_where_the_butter_is():
+    edges = _step(_env(), MOVE_TO_BUTTER)
+    assert {"eef<-butter", "eef<-action"} <= edges
+    assert "butter<-eef" not in edges and "meatball<-eef" not in edges
+
+
+def test_butter_in_the_pot_on_a_hot_burner_melts_by_the_heat_and_the_switch():
+    env = _env()
+    sim = env.sim
+    pot_on_burner(sim)
+    butter_in_pot(sim)
+    set_switch(sim, 0.25)
+    sim.state = KitchenState(switch_on=True, heat=0.9)
+    sim.forward()
+    env._last_obs = env._observe(fresh=True)
+    _, _, _, _, info = env.step(DROP)  # wait while it melts
+    edges = _edges(info["local_dependencies"])
+    assert {"butter<-stove", "butter<-switch", "stove<-switch"} <= edges
+    assert not {"butter<-meatball", "butter<-eef", "meatball<-butter", "pot<-butter"} & edges
+    assert info["local_dependencies"][F["butter"], F["butter"]] == False  # noqa: E712 (no self edges)
+
+
+def test_pot_carried_by_its_handle_follows_the_burner_and_the_grip():
+    env = _env()
+    for a in (MOVE_TO_POT_HANDLE, GRASP):
+        env.step(a)
+    assert env.skills.held() == "pot"
+    edges = _step(env, MOVE_TO_STOVE)
+    # where it goes (the burner), that it is held (opening the hand drops it), which skill
+    assert {"pot<-stove", "pot<-gripper", "pot<-action", "eef<-stove", "eef<-action"} <= edges
+    assert not {"pot<-butter", "pot<-meatball", "pot<-switch", "meatball<-pot"} & edges
+
+
+def test_switch_pressed_turns_the_stove_on():
+    env = _env()
+    env.step(MOVE_TO_SWITCH)
+    _, _, _, _, info = env.step(TOGGLE)
+    assert env.sim.state.stove_on
+    edges = _edges(info["local_dependencies"])
+    assert {"stove<-switch", "stove<-action", "switch<-action", "switch<-eef"} <= edges
+    assert not {"stove<-butter", "stove<-meatball", "switch<-pot", "switch<-meatball"} & edges
+
+
+def _intervention(lab, before, action, name):
+    return next(i for i in lab.interventions(before, action) if i.name == name and i.parent != ACTION)
+
+
+def test_a_shift_into_another_body_is_rejected_and_the_next_direction_taken():
+    env = _env()
+    sim, lab = env.sim, env._labeller
+    pot = sim.object_pose("pot")[0]
+    # the butter against the pot's outer wall on the +x side: a +x pot shift would push into it
+    sim.set_object_pose("butter", (pot[0] + 0.0985 + 0.005, pot[1], pot[2] + 0.0155))
+    before = sim.get_state()
+    lab._held = None
+    iv = next(i for i in lab.interventions(before, DROP) if i.parent == F["pot"] and i.name == "pos large")
+    assert iv.apply(lab)
+    moved = sim.object_pose("pot")[0] - pot
+    assert np.allclose(moved, (0.0, 0.04, 0.0))  # +x rejected, +y taken
+    sim.set_state(before)
+
+
+def test_the_hand_closing_on_what_it_holds_is_rejected_so_the_gripper_opens():
+    env = _env()
+    for a in (MOVE_TO_BUTTER, GRASP):
+        env.step(a)
+    assert env.skills.held() == "butter"
+    sim, lab = env.sim, env._labeller
+    before = sim.get_state()
+    q = sim.ids.finger_qpos
+    opening = float(sim.data.qpos[q].sum())
+    lab._held = env.skills.held()
+    for name, size in (("opening small", 0.005), ("opening large", 0.02)):
+        sim.set_state(before)
+        iv = next(i for i in lab.interventions(before, DROP) if i.name == name)
+        assert iv.apply(lab)
+        assert float(sim.data.qpos[q].sum()) == pytest.approx(opening + size)  # opened, not closed
+    # and a shift of the held butter moves the hand with it
+    sim.set_state(before)
+    tcp = sim.data.site_xpos[sim.ids.tcp_site].copy()
+    iv = next(i for i in lab.interventions(before, DROP) if i.parent == F["butter"] and i.name == "pos small")
+    assert iv.apply(lab)
+    assert np.linalg.norm(sim.data.site_xpos[sim.ids.tcp_site] - tcp) == pytest.approx(0.01, abs=1e-4)
+    sim.set_state(before)
+
+
+def test_tolerances_are_far_above_the_noise_of_an_unrelated_intervention():
+    """The meatball shifted on the counter during a move to the butter: every other factor's next value
+    moves by far less than the tolerance (here: not at all)."""
+    env = _env()
+    lab = env._labeller
+    before, prev = env.sim.get_state(), env._last_obs
+    env.step(MOVE_TO_BUTTER)
+    factual = env._observe()
+    after = env.sim.get_state()
+    iv = next(i for i in lab.interventions(before, MOVE_TO_BUTTER) if i.parent == F["meatball"])
+    lab._held = None
+    cf = lab.rerun(before, MOVE_TO_BUTTER, iv, prev)
+    env.sim.set_state(after)
+    assert cf is not None
+    for k in ("eef", "gripper", "butter", "pot"):
+        assert np.abs(cf[k] - factual[k]).max() < 1e-3 * TOLERANCES["pos"]
