@@ -13,7 +13,6 @@ ROC curves), `elden.pt` (ELDEN's trained ensemble).
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from collections.abc import Sequence
@@ -24,7 +23,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from .atomic import atomic_write_bytes, save_figure
+from .atomic import atomic_write_bytes, save_figure, strict_json
 from .baselines import METHODS, Attn, make_method
 from .config import BaselineConfig, DynamicsConfig
 from .data import TransitionDataset
@@ -216,7 +215,7 @@ def write_reports(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"json": out / "detection.json", "markdown": out / "detection.md", "plot": out / "roc.png"}
-    atomic_write_bytes(paths["json"], json.dumps(result.to_dict(), indent=2, allow_nan=True).encode())
+    atomic_write_bytes(paths["json"], strict_json(result.to_dict(), indent=2).encode())
     n = result.n_transitions
     md = (
         f"# Local dependency detection: {result.env_id or 'dataset'}\n\n"

@@ -10,7 +10,6 @@ counts as reached when `info["stages"][name]` held at some step; success when `i
 from __future__ import annotations
 
 import dataclasses
-import io
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -19,13 +18,13 @@ from typing import Any
 
 import numpy as np
 import torch
-from stable_baselines3 import PPO
 
 from ..collect import make_env
 from ..errors import AgentConfigError
 from ..spec import SpecView
 from .checkpoint import load_checkpoint
 from .config import TrainConfig
+from .ppo_file import load_ppo
 from .train import import_modules
 from .vec_env import PolicyObservation
 
@@ -64,8 +63,11 @@ def evaluate(
     payload = load_checkpoint(checkpoint)
     config = TrainConfig.from_dict(payload["config"])
     spec = SpecView.from_dict(payload["spec"])
-    encoder = PolicyObservation(spec, onehot=config.policy_obs == "onehot")
-    model = PPO.load(io.BytesIO(payload["ppo"]), device="cpu")
+    probe = make_env(config.env)
+    raw_space, action_space = probe.observation_space, probe.action_space
+    probe.close()
+    encoder = PolicyObservation(spec, onehot=config.policy_obs == "onehot", raw_space=raw_space)
+    model = load_ppo(payload["ppo"], config, encoder.space, action_space)
     torch.manual_seed(seed)
 
     def act(obs: Any) -> Any:

@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from ..atomic import save_figure
+from ..atomic import atomic_write_text, save_figure, strict_json
 from ..errors import AgentConfigError
 from .config import METHODS, TrainConfig
 from .runlog import read_csv
@@ -117,8 +117,7 @@ def run_sweep(
         if started_here:
             ray.shutdown()
     ordered = [runs[i] for i in sorted(runs)]
-    with (out / "runs.json").open("w") as f:
-        json.dump(ordered, f, indent=2, default=str)
+    atomic_write_text(out / "runs.json", strict_json(ordered, indent=2))
     ok = [Path(r["out"]) for r in ordered if r["status"] == "ok"]
     table = compare(ok, out) if ok else []
     return SweepResult(out, ordered, table)

@@ -20,7 +20,8 @@ The PPO loop is SB3's own: `learn` is called once per checkpoint interval with
 constants, which chunking cannot change). Resuming (`resume=True`) loads the checkpoint and restores
 every state and RNG, so the resumed run continues exactly as an uninterrupted one would have: same
 rollouts, same rewards, same CSV rows (but the timing columns). At most one checkpoint interval is
-lost. Envs whose objects cannot be pickled resume from a seeded reset instead (a warning says so).
+lost. Envs whose objects cannot be pickled (stdlib pickle; nothing is pickled by value) resume from a
+seeded reset instead (a warning says so). Loading a checkpoint runs no code from it (see `checkpoint`).
 
 One torch thread per run: on a 2-core machine, parallel runs (a sweep) scale, threads do not.
 """
@@ -30,9 +31,9 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import io
-import json
 import math
 import os
+import pickle
 import time
 import warnings
 from collections.abc import Sequence
@@ -40,7 +41,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import cloudpickle
 import numpy as np
 import torch
 from stable_baselines3 import PPO
@@ -48,15 +48,18 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from ..atomic import atomic_write_text
+from ..atomic import atomic_write_text, strict_json
 from ..collect import make_env
 from ..data import spec_to_dict
 from ..errors import AgentConfigError
+from ..safe_pickle import UnsafePickleError
+from ..safe_pickle import loads as safe_loads
 from ..spec import SpecView
 from .callback import DynamicsCallback, RolloutHook
 from .checkpoint import capture_rng, load_checkpoint, restore_rng, save_checkpoint
 from .config import TrainConfig
 from .learner import DynamicsLearner
+from .ppo_file import load_ppo, ppo_state
 from .runlog import CsvLog, plot_run
 from .vec_env import IntrinsicRewardVecEnv
 
@@ -127,7 +130,7 @@ def build_ppo(config: TrainConfig, venv: IntrinsicRewardVecEnv) -> PPO:
 
 def _pickle_envs(venv: DummyVecEnv) -> bytes | None:
     try:
-        return cloudpickle.dumps(venv.envs)
+        return pickle.dumps(venv.envs, protocol=pickle.HIGHEST_PROTOCOL)
     except Exception as e:  # an env holding an unpicklable resource (a renderer, a socket)
         warnings.warn(
             f"the envs cannot be pickled ({type(e).__name__}: {e}); checkpoints will resume them from a "
@@ -176,7 +179,10 @@ class Run:
             self.log.truncate(0)
             self.model = build_ppo(config, self.venv)
         else:
-            self.model = PPO.load(io.BytesIO(payload["ppo"]), env=self.venv, device="cpu", force_reset=False)
+            self.model = load_ppo(
+                payload["ppo"], config, self.venv.observation_space, self.venv.action_space, env=self.venv,
+                state=payload["ppo_state"],
+            )  # fmt: skip
         self.model.set_logger(configure(str(self.out / "tb"), ["tensorboard"]))
         self.callback = DynamicsCallback(
             config, self.venv, self.learner, self.log, rollout_hooks=rollout_hooks
@@ -191,8 +197,15 @@ class Run:
         self.resumed_from = step
         self.log.truncate(step)
         self.venv.load_state_dict(payload["wrapper"])
+        envs = None
         if payload["envs"] is not None:
-            self.raw_venv.envs = cloudpickle.loads(payload["envs"])
+            package = type(self.raw_venv.envs[0].unwrapped).__module__
+            try:
+                envs = safe_loads(payload["envs"], trusted=(package,))
+            except UnsafePickleError as e:
+                raise AgentConfigError(f"{self.ckpt_path}: refused to load its envs: {e}") from None
+        if envs is not None:
+            self.raw_venv.envs = envs
         else:
             self.raw_venv.seed(self.config.seed + step)
             self.model._last_obs = self.venv.reset()  # type: ignore[assignment]
@@ -215,12 +228,13 @@ class Run:
             "spec": self.spec_dict,
             "num_timesteps": int(self.model.num_timesteps),
             "ppo": buf.getvalue(),
+            "ppo_state": ppo_state(self.model),
             "envs": envs,
             "wrapper": self.venv.state_dict(),
             "learner": self.learner.state_dict() if self.learner is not None else None,
             "callback": self.callback.state_dict(),
             "logger_values": {
-                k: v for k, v in self.model.logger.name_to_value.items() if k.startswith("train/")
+                k: float(v) for k, v in self.model.logger.name_to_value.items() if k.startswith("train/")
             },
             "rng": capture_rng(),
         }
@@ -237,17 +251,11 @@ class Run:
             self.callback.last_row,
         )  # fmt: skip
         summary = {"config": self.config.to_dict(), **result.to_dict()}
-        atomic_write_text(self.out / "summary.json", json.dumps(summary, indent=2, default=_json_default))
+        atomic_write_text(self.out / "summary.json", strict_json(summary, indent=2))
         return result
 
     def close(self) -> None:
         self.venv.close()
-
-
-def _json_default(v: Any) -> Any:
-    if isinstance(v, np.generic):
-        return v.item()
-    return str(v)
 
 
 def train(

@@ -226,6 +226,17 @@ class GridWorldEnv(gym.Env[dict[str, np.ndarray], np.int64]):
         self._values = [0] * self._n
         self._latched = dict.fromkeys((st.name for st in self._stages), False)
 
+    # Stages hold predicates made in `_stage_list` (closures, often lambdas), which do not pickle:
+    # a pickled or copied env carries everything else and rebuilds them from its config.
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        del state["_stages"]
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._stages = tuple(self._stage_list())
+
     # --- what subclasses provide ---------------------------------------------------------------
     def _factor_layout(self) -> Layout:
         raise NotImplementedError
