@@ -14,7 +14,8 @@ from ..cooking import CookingParams
 from ..dependencies import DependencyTracker, variable_level
 from ..errors import ConfigError, InvalidActionError, PhysicsError
 from ..layout import LayoutParams
-from ..observation import FACTORS, kitchen_factor_spec, observe
+from ..observation import FACTORS, POS_RANGE, kitchen_factor_spec, observe
+from ..scene import COUNTER_TOP_Z
 from ..sim import KitchenSim
 from ..task import STAGES, Predicates, normalized_stage
 
@@ -22,6 +23,10 @@ _RENDER_CAMERAS = ("overview", "front", "stove/stove_close")
 LABELS = ("rules", "counterfactual")
 """What `info["local_dependencies"]` means: "rules" (the fast default, `elden_kitchen.dependencies`) or
 "counterfactual" (re-simulated interventions, `elden_kitchen.counterfactual`)."""
+_FREE_OBJECTS = ("pot", "butter", "meatball")
+# An object whose body is this far below the counter top has left the counter: the arm (based on the
+# counter) cannot reach it there, so the task can no longer be solved.
+OFF_COUNTER_DROP = 0.05  # [m]
 
 
 @dataclass(frozen=True)
@@ -51,17 +56,43 @@ class KitchenEnvConfig:
     render_camera: str = "overview"
 
     def __post_init__(self) -> None:
-        if self.labels not in LABELS:
+        if not isinstance(self.labels, str) or self.labels not in LABELS:
             raise ConfigError(
                 f"labels must be 'rules' (the fast default) or 'counterfactual' (re-simulated "
                 f"interventions, ~30x a step's cost), got {self.labels!r}"
             )
-        h, w = self.render_size
-        if not (16 <= h <= 960 and 16 <= w <= 1280):
+        for name, cls in (("cooking", CookingParams), ("layout", LayoutParams)):
+            v = getattr(self, name)
+            if isinstance(v, dict):  # the fields as a dict: build the params (a frozen field, hence setattr)
+                valid = [f.name for f in fields(cls)]
+                unknown = sorted(set(v) - set(valid))
+                if unknown:
+                    raise ConfigError(
+                        f"{name}: unknown field(s) {', '.join(map(str, unknown))}; valid: {', '.join(valid)}"
+                    )
+                object.__setattr__(self, name, cls(**v))
+            elif v is not None and not isinstance(v, cls):
+                raise ConfigError(
+                    f"{name} must be a {cls.__name__} (elden_kitchen.{cls.__module__.split('.')[-1]}) or a dict "
+                    f"of its fields, got {type(v).__name__} {v!r}"
+                )
+        for name in ("end_on_failure", "variable_level"):
+            v = getattr(self, name)
+            if not isinstance(v, bool | np.bool_):
+                raise ConfigError(f"{name} must be True or False, got {type(v).__name__} {v!r}")
+            object.__setattr__(self, name, bool(v))
+        size = self.render_size
+        if (
+            not isinstance(size, tuple | list)
+            or len(size) != 2
+            or not all(isinstance(x, int | np.integer) and not isinstance(x, bool) for x in size)
+            or not (16 <= size[0] <= 960 and 16 <= size[1] <= 1280)
+        ):
             raise ConfigError(
-                f"render_size must be (height, width) within (16..960, 16..1280), got {self.render_size}"
+                f"render_size must be (height, width), whole pixels within (16..960, 16..1280), got {size!r}"
             )
-        if self.render_camera not in _RENDER_CAMERAS:
+        object.__setattr__(self, "render_size", (int(size[0]), int(size[1])))
+        if not isinstance(self.render_camera, str) or self.render_camera not in _RENDER_CAMERAS:
             raise ConfigError(
                 f"render_camera must be one of {', '.join(_RENDER_CAMERAS)}, got {self.render_camera!r}"
             )
@@ -79,6 +110,7 @@ class KitchenEnvConfig:
 
 class _KitchenBase(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
+    ENV_ID = ""
 
     def __init__(self, render_mode: str | None, config: KitchenEnvConfig, spec_kwargs: dict[str, int]):
         if render_mode not in (None, "rgb_array"):
@@ -118,7 +150,9 @@ class _KitchenBase(gym.Env):
         obs = observe(self.sim, None if fresh else self._last_obs)
         return {k: np.clip(v, self._low[k], self._high[k]) for k, v in obs.items()}
 
-    def _reset_sim(self, seed: int | None) -> None:
+    def _reset_sim(self, seed: int | None, options: dict | None) -> None:
+        if options is not None and not (isinstance(options, dict) and not options):
+            raise ConfigError(f"{self.ENV_ID} reset takes no options (pass options=None), got {options!r}")
         super().reset(seed=seed)
         layout_seed = int(self.np_random.integers(2**31 - 1))
         self.sim.reset(layout_seed)
@@ -136,6 +170,7 @@ class _KitchenBase(gym.Env):
             "reward_terms": {"success": 1.0 if success else 0.0},
             "local_dependencies": deps,
             "sim_time": float(self.sim.time),
+            "objects_off_counter": [],
         }
         if self.config.variable_level:
             info["local_dependencies_variables"] = variable_level(
@@ -159,8 +194,36 @@ class _KitchenBase(gym.Env):
             "failure": True,
             "reward_terms": {"success": 0.0},
             "local_dependencies": np.zeros((n, n + 1), dtype=bool),
+            "objects_off_counter": [],
         }
         return {k: v.copy() for k, v in obs_before.items()}, 0.0, True, False, info
+
+    def _objects_lost(self) -> tuple[list[str], list[str]]:
+        """(off the counter, out of the room): the free objects below the counter top by more than
+        OFF_COUNTER_DROP, and those outside POS_RANGE or non-finite (the simulation sent them flying:
+        their observation would be clipped), read from the unclipped simulation."""
+        off, out = [], []
+        for name in _FREE_OBJECTS:
+            p = self.sim.data.xpos[getattr(self.sim.ids, f"{name}_body")]
+            if not (np.isfinite(p).all() and ((POS_RANGE[0] <= p) & (p <= POS_RANGE[1])).all()):
+                out.append(name)
+            elif p[2] < COUNTER_TOP_Z - OFF_COUNTER_DROP:
+                off.append(name)
+        return off, out
+
+    def _check_objects(self, obs_before: dict[str, np.ndarray], info: dict) -> tuple | None:
+        """The step's end checks: objects that left the room end it as a physics error (returned);
+        objects off the counter are a failure, `info["objects_off_counter"]`, and end it."""
+        off, out = self._objects_lost()
+        if out:
+            return self._physics_error(
+                PhysicsError(f"{', '.join(out)} left the room (position outside {POS_RANGE} m): the "
+                             "simulation became unstable, e.g. an object placed inside another"),
+                obs_before,
+            )  # fmt: skip
+        info["objects_off_counter"] = off
+        info["failure"] = bool(info["failure"] or off)
+        return None
 
     def _check_ready(self) -> None:
         if self._broken:
@@ -233,14 +296,24 @@ class KitchenEnv(_KitchenBase):
     gives the same episode bit for bit): stove, switch, pot (random yaw), butter and meatball on the
     counter; arm at home with the gripper open; switch off; butter solid, meatball raw.
 
+    `reset(options=...)`: no options exist; anything but None (or `{}`) raises `ConfigError`, the one
+    rule of every env in this package.
+
     ## Episode end
-    Terminated on success (or on overcooking when `end_on_failure=True`, or on a physics error);
-    truncated after 100 skills by the registered `TimeLimit`. An overcooked meatball makes the episode
-    unsolvable; it goes on by default, as in the paper.
+    Terminated on success; when the task becomes impossible because an object (pot, butter, meatball)
+    fell off the counter (its body more than 5 cm below the counter top, out of the arm's reach:
+    `info["objects_off_counter"]` names it, `info["failure"]` is True); on a physics error (a MuJoCo
+    instability, or an object sent out of the room, whose observation would otherwise be clipped:
+    `info["physics_error"]`); and on overcooking when `end_on_failure=True`. Truncated after 100
+    skills by the registered `TimeLimit`. An overcooked meatball makes the episode unsolvable too; it
+    goes on by default, as in the paper (the fall is not in the paper's task, so it ends, as Gymnasium
+    envs do when the task becomes impossible).
 
     ## Info (every step)
     `skill` (name, success, reason, sim_time, control_steps), `stages` (the seven stage predicates),
-    `normalized_stage` in [0, 1], `success`, `failure`, `reward_terms`, `sim_time` [s], and
+    `normalized_stage` in [0, 1] (prefix-based: the fraction of the seven stages reached in order, so
+    a later stage reached out of order does not count), `success`, `failure` (overcooked, or an object
+    off the counter), `objects_off_counter` (names), `reward_terms`, `sim_time` [s], and
     `local_dependencies`: bool (7, 8), child factor x (parent factors, action last), derived from the
     simulation during the skill (see `elden_kitchen.dependencies`): contact between factors' bodies
     while the child moves (the fingers count as eef and gripper), the melted butter's weld to the pot,
@@ -267,12 +340,21 @@ class KitchenEnv(_KitchenBase):
 
     ## Arguments
     See `KitchenEnvConfig`: `cooking`, `layout`, `end_on_failure`, `variable_level`, `labels`
-    ("rules" or "counterfactual"), `render_size`, `render_camera`; and `render_mode=None | "rgb_array"`. Unknown keywords raise `ConfigError`
-    naming the valid ones.
+    ("rules" or "counterfactual"), `render_size`, `render_camera`; and `render_mode=None | "rgb_array"`.
+    Unknown keywords, and values of the wrong
+    type (`cooking`/`layout` take their params dataclass or a dict of its fields, the flags real bools,
+    `render_size` two whole pixel counts), raise `ConfigError` naming what is valid. Invalid actions
+    (outside [0, 8], non-integer, NaN) raise `InvalidActionError`.
 
     ## Version history
     - v0: first release.
+    - v0, hardening revision: an object off the counter ends the episode (terminated, `failure`,
+      `objects_off_counter`); an object out of the room is a physics error (it used to run on, clipped);
+      `reset(options=...)` rejects options instead of ignoring them. The id was kept: no episode that
+      could still be solved changes.
     """
+
+    ENV_ID = "Kitchen-v0"
 
     def __init__(self, render_mode: str | None = None, **kwargs: Any):
         from ..kitchen_skills import SKILL_NAMES, KitchenSkills
@@ -297,17 +379,21 @@ class KitchenEnv(_KitchenBase):
         return ScriptedPolicy(self.sim, self.skills)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        self._reset_sim(seed)
+        self._reset_sim(seed, options)
         obs = self._observe(fresh=True)
         self._last_obs = obs
         return obs, self._reset_info(obs)
 
     def _action(self, action: Any) -> int:
-        a = np.asarray(action)
+        try:
+            a = np.asarray(action)
+        except (TypeError, ValueError):  # ragged sequences
+            a = np.asarray(None)
         if a.shape not in ((), (1,)) or not np.issubdtype(a.dtype, np.integer):
             if (
                 a.shape in ((), (1,))
                 and np.issubdtype(a.dtype, np.floating)
+                and np.isfinite(a).all()
                 and float(a.reshape(())) == int(a.reshape(()))
             ):
                 a = a.astype(np.int64)
@@ -372,7 +458,11 @@ class KitchenEnv(_KitchenBase):
         }
         info["skill_result"] = f"{'ok' if result.success else 'failed'}: {result.reason}"
         reward = float(sum(info["reward_terms"].values()))
-        terminated = bool(pred.success or (self.config.end_on_failure and pred.failed))
+        error = self._check_objects(obs_before, info)
+        if error is not None:
+            return error
+        lost = bool(info["objects_off_counter"])
+        terminated = bool(pred.success or lost or (self.config.end_on_failure and pred.failed))
         self._last_obs = obs
         return obs, reward, terminated, False, info
 
@@ -392,15 +482,21 @@ class KitchenLowLevelEnv(_KitchenBase):
     `local_dependencies` cover one control step.
 
     ## Episode end
-    Terminated on success (or overcooking with `end_on_failure=True`, or a physics error); truncated
-    after 2000 control steps (80 s simulated) by the registered `TimeLimit`.
+    As Kitchen-v0: terminated on success, on an object off the counter (`objects_off_counter`), on a
+    physics error (an object out of the room included), or overcooking with `end_on_failure=True`;
+    truncated after 2000 control steps (80 s simulated) by the registered `TimeLimit`. Actions must
+    have shape (4,) exactly (a (2, 2) array is refused, not reshaped) and be numbers.
 
     ## Arguments
     Those of Kitchen-v0 plus `max_speed` (default 0.25 m/s).
 
     ## Version history
     - v0: first release.
+    - v0, hardening revision: as Kitchen-v0's; wrong-shaped or non-numeric actions raise
+      `InvalidActionError` (a (2, 2) action used to be flattened and run).
     """
+
+    ENV_ID = "KitchenLowLevel-v0"
 
     def __init__(self, render_mode: str | None = None, max_speed: float = 0.25, **kwargs: Any):
         from ..kitchen_skills import KitchenSkills
@@ -411,7 +507,11 @@ class KitchenLowLevelEnv(_KitchenBase):
                 "KitchenLowLevel-v0 has rule labels only (labels='rules'); counterfactual labels re-run "
                 "Kitchen-v0's skills: use elden_kitchen/Kitchen-v0"
             )
-        if not (math.isfinite(max_speed) and 0 < max_speed <= 1.0):
+        if (
+            isinstance(max_speed, bool)
+            or not isinstance(max_speed, int | float | np.number)
+            or not (math.isfinite(max_speed) and 0 < max_speed <= 1.0)
+        ):
             raise ConfigError(f"max_speed must be in (0, 1] m/s, got {max_speed}")
         super().__init__(render_mode, config, {"action_size": 4})
         self.max_speed = float(max_speed)
@@ -420,7 +520,7 @@ class KitchenLowLevelEnv(_KitchenBase):
         self._yaw = 0.0
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        self._reset_sim(seed)
+        self._reset_sim(seed, options)
         c = self.skills.controller
         c.begin()
         self._yaw = c.tool_yaw()
@@ -430,10 +530,16 @@ class KitchenLowLevelEnv(_KitchenBase):
         return obs, self._reset_info(obs)
 
     def step(self, action: Any):
-        a = np.asarray(action, dtype=np.float64).reshape(-1)
-        if a.shape != (4,):
+        try:
+            raw = np.asarray(action)
+            ok = raw.dtype.kind in "biuf"
+            a = raw.astype(np.float64) if ok else raw
+        except (TypeError, ValueError):  # ragged sequences
+            ok, a = False, np.asarray(None)
+        if not ok or a.shape != (4,):
+            got = f"shape {a.shape}" if ok else f"{action!r}"
             raise InvalidActionError(
-                f"KitchenLowLevel-v0 takes 4 numbers (vx, vy, vz, gripper), got shape {a.shape}"
+                f"KitchenLowLevel-v0 takes an array of 4 numbers (vx, vy, vz, gripper), shape (4,), got {got}"
             )
         if not np.isfinite(a).all():
             raise InvalidActionError(f"KitchenLowLevel-v0 action must be finite, got {a.tolist()}")
@@ -460,6 +566,10 @@ class KitchenLowLevelEnv(_KitchenBase):
         pred = self.sim.predicates
         info = self._info(pred, deps, flat_before, self.factor_spec.flatten(obs))
         reward = float(sum(info["reward_terms"].values()))
-        terminated = bool(pred.success or (self.config.end_on_failure and pred.failed))
+        error = self._check_objects(obs_before, info)
+        if error is not None:
+            return error
+        lost = bool(info["objects_off_counter"])
+        terminated = bool(pred.success or lost or (self.config.end_on_failure and pred.failed))
         self._last_obs = obs
         return obs, reward, terminated, False, info

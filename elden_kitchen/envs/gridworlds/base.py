@@ -176,6 +176,10 @@ class GridWorldEnv(gym.Env[dict[str, np.ndarray], np.int64]):
     carried or sit in a receptacle) and RECEPTACLES, and implement `_factor_layout`, `_initial_state`,
     `_apply` (the action's skill), `_passive` (the world's own rules, every step, after the skill),
     `_stage_list`, `_draw` and `make_scripted_policy`.
+
+    `reset(options=...)` takes no options (None or `{}`; anything else raises `ConfigError`), the rule
+    of every env in this package. The envs pickle and deepcopy: the stage predicates (closures) are
+    rebuilt from the config on unpickling, so a copy steps exactly as the original.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
@@ -270,8 +274,8 @@ class GridWorldEnv(gym.Env[dict[str, np.ndarray], np.int64]):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        if options:
-            raise ConfigError(f"{self.ENV_ID} reset takes no options, got {sorted(options)}")
+        if options is not None and not (isinstance(options, dict) and not options):
+            raise ConfigError(f"{self.ENV_ID} reset takes no options (pass options=None), got {options!r}")
         init = self._initial_state(self.np_random)
         self._values = [int(init[name]) for name in self.factor_spec.variable_names]
         self._restart_stages()
