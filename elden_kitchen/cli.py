@@ -10,10 +10,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import errno
 import importlib
+import os
 import sys
 import types
 import typing
+import warnings
 from collections.abc import Sequence
 
 from .errors import EldenKitchenError
@@ -54,6 +57,11 @@ def _field_type(tp) -> tuple[type, bool]:
     return tp, False
 
 
+def _with_default(help_: str, default: object) -> str:
+    """The help text with its default appended, unless the text already says what the default is."""
+    return help_ if "(default" in help_ else f"{help_} (default: {default})"
+
+
 def add_dataclass_arguments(parser: argparse.ArgumentParser, cls: type) -> None:
     hints = typing.get_type_hints(cls)
     for f in dataclasses.fields(cls):
@@ -77,7 +85,7 @@ def add_dataclass_arguments(parser: argparse.ArgumentParser, cls: type) -> None:
                 flag,
                 action=argparse.BooleanOptionalAction,
                 default=default,
-                help=f"{help_} (default: {default})",
+                help=_with_default(help_, default),
             )
         else:
             parser.add_argument(
@@ -86,7 +94,7 @@ def add_dataclass_arguments(parser: argparse.ArgumentParser, cls: type) -> None:
                 default=default,
                 choices=choices,
                 nargs="+" if is_list else None,
-                help=f"{help_} (default: {default})",
+                help=_with_default(help_, default),
             )
 
 
@@ -111,6 +119,20 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    print(f"elden-kitchen: warning: {message}", file=sys.stderr if file is None else file)
+
+
+def _stdout_gone() -> int:
+    """The reader of our stdout went away (`... | head`): stop quietly, as Unix tools do."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # so the interpreter's final flush does not fail again
+    except (OSError, ValueError):
+        pass
+    return 128 + 13  # killed by SIGPIPE, the shell's code for it
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     top = build_parser()
@@ -121,6 +143,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if name not in COMMANDS:
         top.error(f"unknown command {name!r}; valid commands: {', '.join(COMMANDS)}")
     module_name, desc = COMMANDS[name]
+    showwarning = warnings.showwarning
+    warnings.showwarning = _one_line_warning
     try:
         module = importlib.import_module(module_name)
         parser = argparse.ArgumentParser(prog=f"elden-kitchen {name}", description=desc)
@@ -131,9 +155,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     except EldenKitchenError as e:
         print(f"elden-kitchen {name}: error: {e}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        return _stdout_gone()
+    except OSError as e:  # the machine said no: disk full, permission denied, read-only file system
+        if e.errno not in (errno.ENOSPC, errno.EDQUOT, errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOENT,
+                           errno.EISDIR, errno.ENOTDIR, errno.EEXIST):  # fmt: skip
+            raise
+        where = f" ({e.filename})" if e.filename else ""
+        print(f"elden-kitchen {name}: error: {e.strerror or e}{where}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"elden-kitchen {name}: interrupted", file=sys.stderr)
         return 130
+    finally:
+        warnings.showwarning = showwarning
 
 
 if __name__ == "__main__":

@@ -2,11 +2,24 @@
 
 from __future__ import annotations
 
+import os
+
 import mujoco
 import numpy as np
 
 from .errors import ConfigError
 from .scene import CAMERAS, resolve
+
+
+def check_gl_backend() -> None:
+    """ConfigError when MUJOCO_GL asks for a windowing backend and there is no display (MuJoCo would
+    fail deep in mjr_makeContext with a message about OpenGL platform libraries)."""
+    gl = os.environ.get("MUJOCO_GL", "")
+    if gl.lower() in ("glfw", "") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise ConfigError(
+            f"MUJOCO_GL={gl or '(unset)'} renders through a window and there is no display (DISPLAY is "
+            "unset); render headless with MUJOCO_GL=egl (or MUJOCO_GL=osmesa without a GPU)"
+        )
 
 
 class FrameRenderer:
@@ -18,6 +31,7 @@ class FrameRenderer:
                 f"frame {width}x{height} exceeds the model's offscreen buffer "
                 f"{model.vis.global_.offwidth}x{model.vis.global_.offheight}; ask for a smaller frame"
             )
+        check_gl_backend()
         self.model = model
         self._renderer = mujoco.Renderer(model, height=height, width=width)
 

@@ -61,8 +61,16 @@ def restore_rng(state: dict[str, Any]) -> None:
 
 def save_checkpoint(path: str | os.PathLike[str], payload: dict[str, Any]) -> Path:
     path = Path(path)
-    with atomic_open(path) as f:
-        torch.save({"format": FORMAT, "version": VERSION, **payload}, f)
+    buf = io.BytesIO()  # serialized in memory first: a failing disk then reports its own error
+    torch.save({"format": FORMAT, "version": VERSION, **payload}, buf)
+    try:
+        with atomic_open(path) as f:
+            f.write(buf.getbuffer())
+    except OSError as e:
+        raise AgentConfigError(
+            f"cannot write the checkpoint {path}: {e.strerror or e} ({len(buf.getbuffer()) / 1e6:.1f} MB); "
+            "the previous checkpoint is intact: free space, then continue with --resume"
+        ) from e
     return path
 
 
@@ -92,6 +100,10 @@ def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
         path = path / "checkpoint.pt"
     if not path.is_file():
         raise AgentConfigError(f"no checkpoint at {str(path)!r}; pass a run folder or its checkpoint.pt")
+    if not zipfile.is_zipfile(path):
+        raise AgentConfigError(
+            f"{path}: not a checkpoint (not a torch zip file); pass a run folder of `train`"
+        )
     try:
         with torch.serialization.safe_globals(list(_NUMPY_GLOBALS)):
             payload = torch.load(path, map_location="cpu", weights_only=True)

@@ -146,6 +146,13 @@ class TrainConfig:
             raise AgentConfigError(
                 f"dyn_width must be a multiple of 4 (4 attention heads), got {self.dyn_width}"
             )
+        if (
+            self.batch_size < 2 or self.n_envs * self.n_steps < 2
+        ):  # SB3 asserts both (advantage normalization)
+            raise AgentConfigError(
+                f"batch_size and the rollout size n_envs x n_steps must be >= 2, got {self.batch_size} and "
+                f"{self.n_envs * self.n_steps}"
+            )
         if self.batch_size > self.n_envs * self.n_steps:
             raise AgentConfigError(
                 f"batch_size {self.batch_size} exceeds the rollout size n_envs x n_steps = "

@@ -73,8 +73,20 @@ class CsvLog:
         atomic_write_text(self.path, buf.getvalue())
 
 
+def _number(text: str | None) -> int | float:
+    """A cell as written by `_format`: an int stays an int (so a rewrite keeps "32", not "32.0")."""
+    try:
+        return int(text)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        pass
+    try:
+        return float(text)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return math.nan
+
+
 def read_csv(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
-    """Rows of a progress.csv with numbers parsed (NaN for missing values)."""
+    """Rows of a progress.csv with numbers parsed: ints as int, others float (NaN for missing values)."""
     out = []
     with Path(path).open(newline="") as f:
         for r in csv.DictReader(f):
@@ -83,10 +95,7 @@ def read_csv(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
                 if k in TEXT_COLUMNS:
                     row[k] = v
                 else:
-                    try:
-                        row[k] = float(v)
-                    except (TypeError, ValueError):
-                        row[k] = math.nan
+                    row[k] = _number(v)
             row["step"] = int(row["step"])
             out.append(row)
     return out

@@ -24,6 +24,7 @@ import csv
 import json
 import math
 import os
+import socket
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -53,6 +54,26 @@ class SweepResult:
     table: list[dict[str, Any]]
 
 
+def check_address(address: str, timeout: float = 3.0) -> None:
+    """AgentConfigError unless `address` ("host:port" or "ray://host:port"; "auto" is left to Ray)
+    accepts a TCP connection within `timeout` seconds: Ray itself retries for about a minute."""
+    if address == "auto":
+        return
+    hostport = address.split("://", 1)[-1]
+    host, _, port = hostport.rpartition(":")
+    if not host or not port.isdigit():
+        raise AgentConfigError(
+            f"--address {address!r} is not host:port (e.g. 10.0.0.5:6379 or ray://10.0.0.5:10001)"
+        )
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as e:
+        raise AgentConfigError(
+            f"cannot reach the Ray cluster at {address!r} ({e.strerror or type(e).__name__}); start it with "
+            "`ray start --head` there, check the address, or leave --address out for a local instance"
+        ) from None
+
+
 def run_sweep(
     base: TrainConfig,
     methods: Sequence[str],
@@ -73,21 +94,31 @@ def run_sweep(
         raise AgentConfigError("give at least one seed")
     if num_cpus < 1:
         raise AgentConfigError(f"num_cpus must be >= 1, got {num_cpus}")
+    for name, values in (("methods", [str(m) for m in methods]), ("seeds", [str(int(s)) for s in seeds])):
+        twice = sorted({v for v in values if values.count(v) > 1})
+        if twice:
+            raise AgentConfigError(f"{name} lists {', '.join(twice)} more than once; give each once")
     import ray
 
+    if address and not ray.is_initialized():
+        check_address(address)
     out = Path(out).resolve()
-    out.mkdir(parents=True, exist_ok=True)
     configs = [
         base.replace(method=m, seed=int(s), out=str(out / m / f"seed{int(s)}"), progress=False)
-        for m in dict.fromkeys(methods)
-        for s in dict.fromkeys(seeds)
+        for m in methods
+        for s in seeds
     ]
     started_here = not ray.is_initialized()
     if started_here:
-        if address:
-            ray.init(address=address, log_to_driver=False)
-        else:
-            ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
+        try:
+            if address:
+                ray.init(address=address, log_to_driver=False)
+            else:
+                ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
+        except (ConnectionError, RuntimeError, ValueError) as e:
+            where = f"the Ray cluster at {address!r}" if address else "a local Ray instance"
+            raise AgentConfigError(f"cannot start or join {where}: {str(e).splitlines()[0][:200]}") from None
+    out.mkdir(parents=True, exist_ok=True)
     task = ray.remote(num_cpus=1)(_run_one)
     refs = {task.remote(c.to_dict(), tuple(setup_modules)): c for c in configs}
     runs: dict[int, dict[str, Any]] = {}

@@ -34,6 +34,7 @@ import io
 import math
 import os
 import pickle
+import shutil
 import time
 import warnings
 from collections.abc import Sequence
@@ -148,7 +149,16 @@ class Run:
         self.config = config
         self.out = config.run_dir()
         self.ckpt_path = self.out / "checkpoint.pt"
+        if self.out.exists() and not self.out.is_dir():
+            raise AgentConfigError(f"out {str(self.out)!r} is a file, not a run folder; choose another out")
         payload = None
+        if config.resume and not self.ckpt_path.exists() and self.out.is_dir() and any(self.out.iterdir()):
+            warnings.warn(
+                f"--resume: {self.out} holds no checkpoint.pt (a run that stopped before its first "
+                "checkpoint?), so this run starts from step 0 there",
+                RuntimeWarning,
+                stacklevel=2,
+            )
         if self.ckpt_path.exists():
             if not config.resume:
                 raise AgentConfigError(
@@ -164,8 +174,20 @@ class Run:
                     f"cannot resume {self.out}: the config differs from the checkpoint's ({lines}); only "
                     "steps, progress and out may change"
                 )
+        self.raw_venv = make_venv(config)  # before the folder exists: a bad env leaves nothing behind
+        created = not self.out.exists()
         self.out.mkdir(parents=True, exist_ok=True)
-        self.raw_venv = make_venv(config)
+        try:
+            self._build(config, payload, rollout_hooks)
+        except BaseException:
+            self.raw_venv.close()
+            if created:  # a run that never started leaves no folder for a later --resume to trip on
+                shutil.rmtree(self.out, ignore_errors=True)
+            raise
+
+    def _build(
+        self, config: TrainConfig, payload: dict[str, Any] | None, rollout_hooks: Sequence[RolloutHook]
+    ) -> None:
         spec = self.raw_venv.get_attr("factor_spec", indices=[0])[0]
         self.spec = SpecView.of(spec)
         self.spec_dict = spec_to_dict(spec)

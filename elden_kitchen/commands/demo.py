@@ -10,6 +10,7 @@ import time
 from dataclasses import dataclass, field
 
 from ..errors import ConfigError
+from .checks import check_seed
 
 
 @dataclass(frozen=True)
@@ -22,6 +23,7 @@ class Config:
     def __post_init__(self) -> None:
         if self.episodes < 1:
             raise ConfigError(f"--episodes must be >= 1, got {self.episodes}")
+        check_seed(self.seed, span=self.episodes)
         if self.max_skills < 1:
             raise ConfigError(f"--max-skills must be >= 1, got {self.max_skills}; the task needs about 40")
 

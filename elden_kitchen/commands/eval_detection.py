@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Literal
 
 from ..errors import ConfigError
+from .checks import check_output_folder, check_seed
 
 _METHODS = ("elden", "pcmi", "attn", "input_mask", "attn_mask")
 _LABELLED_ENVS = ("elden_kitchen/Kitchen-v0",)  # envs with a `labels` argument
@@ -89,6 +90,10 @@ class Config:
             )
         if self.threads < 1:
             raise ConfigError(f"--threads must be >= 1, got {self.threads}")
+        if not 0.0 <= self.random_fraction <= 1.0:
+            raise ConfigError(f"--random-fraction must lie in [0, 1], got {self.random_fraction}")
+        check_seed(self.seed)
+        check_output_folder(self.out)
 
 
 def run(config: Config) -> int:

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 
+from ..agent.atomic import atomic_write_text, strict_json
 from ..errors import ConfigError, require
+from .checks import check_output_file, check_seed
 from .train import SETUP_MODULES, agent_errors_as_config_errors
 
 
@@ -25,6 +25,9 @@ class Config:
     def __post_init__(self) -> None:
         if self.episodes < 1:
             raise ConfigError(f"--episodes must be >= 1, got {self.episodes}")
+        check_seed(self.seed, span=self.episodes)
+        if self.out:
+            check_output_file(self.out)  # now, not after every episode has run
 
 
 def _fmt(v: float) -> str:
@@ -40,17 +43,19 @@ def run(config: Config) -> int:
     )
     d = ev.to_dict()
     if config.out:
-        Path(config.out).write_text(json.dumps(d, indent=2))
+        atomic_write_text(config.out, strict_json(d, indent=2))
     if config.json:
-        print(json.dumps({k: v for k, v in d.items() if k != "per_episode"}, indent=2))
+        print(strict_json({k: v for k, v in d.items() if k != "per_episode"}, indent=2))
         return 0
     print(
         f"{ev.method} on {ev.env}, checkpoint at {ev.step} steps, {ev.episodes} episodes (seeds {config.seed}..{config.seed + ev.episodes - 1})"
     )
     print(f"success rate      {_fmt(ev.success_rate)}")
-    print(f"normalized stage  {_fmt(ev.normalized_stage)}")
+    print(f"normalized stage  {_fmt(ev.normalized_stage)}  (prefix-based: stages reached in order)")
     print(f"extrinsic return  {_fmt(ev.ext_return)}")
     print(f"episode length    {_fmt(ev.length)}")
+    if ev.stage_rates:
+        print("stages reached at some step, each on its own (in any order):")
     for name, rate in ev.stage_rates.items():
         print(f"  stage {name:<24} reached in {rate:.0%}")
     return 0

@@ -12,12 +12,15 @@ resumes (a finished run is only re-evaluated).
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Literal
 
 from ..errors import ConfigError, require
-from .train import SETUP_MODULES, agent_errors_as_config_errors, check_env
+from .checks import check_output_folder, check_seed
+from .train import SETUP_MODULES, agent_errors_as_config_errors, check_env, rounding_note
 
 QUICK_ENV = "elden_kitchen/Thawing-v0"
 
@@ -39,6 +42,9 @@ class Config:
             raise ConfigError(f"--steps must be >= 1, got {self.steps}")
         if self.episodes < 1:
             raise ConfigError(f"--episodes must be >= 1, got {self.episodes}")
+        check_seed(self.seed, span=self.episodes)
+        if self.out:
+            check_output_folder(self.out)
 
 
 def _fmt(v: float) -> str:
@@ -82,11 +88,24 @@ def run(config: Config) -> int:
     from ..agent.explore.train import train
 
     out = config.out or f"runs/quickstart/{config.method}-seed{config.seed}"
+    check_output_folder(out)
+    # A re-run with another --steps continues the run: keep its checkpoint cadence, which the user never
+    # set (it derives from the first run's --steps), so only what they changed can differ.
+    every = max(config.steps // 5, 1)
+    saved = Path(out) / "config.json"
+    if saved.is_file():
+        try:
+            every = int(json.loads(saved.read_text())["checkpoint_every"])
+        except (ValueError, KeyError, TypeError):
+            pass  # unreadable: train reports the folder's state
     tc = TrainConfig(
         env=config.env, method=config.method, seed=config.seed, steps=config.steps, out=out,
-        resume=True, progress=config.progress, checkpoint_every=max(config.steps // 5, 1),
+        resume=True, progress=config.progress, checkpoint_every=every,
     )  # fmt: skip
     print(f"training {config.method} on {config.env} for {config.steps} steps -> {out}")
+    note = rounding_note(tc)
+    if note:
+        print(note)
     result = agent_errors_as_config_errors(train)(tc, SETUP_MODULES)
     print(f"\n{result.steps} steps in {result.wall_s:.0f} s of training\n")
     print("learning curve (training episodes, actions sampled from the policy)")

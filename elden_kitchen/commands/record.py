@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError
+from .checks import check_output_file, check_seed
 
 _STATES = {
     "stove": (("off", "on"), ((0.35, 0.35, 0.35, 1.0), (1.0, 0.35, 0.0, 1.0))),
@@ -58,6 +59,8 @@ class Config:
             )
         if self.dynamics and not Path(self.dynamics).exists():
             raise ConfigError(f"--dynamics {self.dynamics!r} does not exist")
+        check_seed(self.seed, span=self.episodes)
+        check_output_file(self.out)
 
 
 class _RandomPolicy:

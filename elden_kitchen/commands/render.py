@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from ..errors import ConfigError
+from .checks import check_finite, check_output_file, check_seed
 
 
 @dataclass(frozen=True)
@@ -23,12 +24,17 @@ class Config:
     def __post_init__(self) -> None:
         if self.width < 16 or self.height < 16:
             raise ConfigError(f"--width/--height must be >= 16, got {self.width}x{self.height}")
-        if self.settle < 0:
-            raise ConfigError(f"--settle must be >= 0 seconds, got {self.settle}")
+        check_finite(self.settle, "--settle", 0.0, 60.0, " s")
+        check_seed(self.seed)
+        check_output_file(self.out)
 
 
 def run(cfg: Config) -> int:
     import mujoco
+
+    from ..render import check_gl_backend
+
+    check_gl_backend()  # before the scene is built: a bad backend costs nothing
 
     from ..layout import apply_layout, sample_layout
     from ..render import FrameRenderer, write_png

@@ -17,7 +17,8 @@ from typing import Any
 
 from ..agent.explore.config import METHODS, TrainConfig
 from ..errors import ConfigError, require
-from .train import DEFAULT_ENV, SETUP_MODULES, agent_errors_as_config_errors, check_env
+from .checks import check_output_folder, check_seed, check_unique
+from .train import DEFAULT_ENV, SETUP_MODULES, agent_errors_as_config_errors, check_env, rounding_note
 
 _PER_RUN = ("method", "seed", "out", "progress")
 
@@ -48,6 +49,12 @@ def _post_init(self: Any) -> None:
         raise ConfigError(f"unknown methods {bad or '(none)'}; valid methods: {', '.join(METHODS)}")
     if not self.seeds:
         raise ConfigError("--seeds needs at least one seed")
+    check_unique(self.methods, "--methods")
+    check_unique(self.seeds, "--seeds")
+    for s in self.seeds:
+        check_seed(s, "--seeds")
+    if self.out:
+        check_output_folder(self.out)
     if self.num_cpus < 1:
         raise ConfigError(f"--num-cpus must be >= 1, got {self.num_cpus}")
     self.base()  # validates the shared train options
@@ -74,6 +81,10 @@ def run(config: Any) -> int:
     from ..agent.explore.sweep import run_sweep
 
     out = config.out or f"sweeps/{config.env.split('/')[-1]}"
+    check_output_folder(out)
+    note = rounding_note(config.base())
+    if note:
+        print(note)
     result = agent_errors_as_config_errors(run_sweep)(
         config.base(), config.methods, config.seeds, out, config.address or None, config.num_cpus,
         SETUP_MODULES, config.progress,

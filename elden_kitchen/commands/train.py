@@ -25,6 +25,7 @@ from ..agent.errors import AgentError
 from ..agent.explore.config import TrainConfig
 from ..errors import ConfigError, require
 from ..registration import ENVS
+from .checks import check_output_folder, check_seed
 
 DEFAULT_ENV = "elden_kitchen/Kitchen-v0"
 SETUP_MODULES = ("elden_kitchen",)  # imported by every worker process: registers the envs
@@ -73,10 +74,22 @@ class Config(TrainConfig):
 
     def __post_init__(self) -> None:
         agent_errors_as_config_errors(super().__post_init__)()
+        check_seed(self.seed)
+        check_output_folder(self.run_dir())
 
     def train_config(self) -> TrainConfig:
         known = {f.name for f in dataclasses.fields(TrainConfig)}
         return TrainConfig.from_dict({k: v for k, v in self.to_dict().items() if k in known})
+
+
+def rounding_note(config: TrainConfig) -> str:
+    """A line saying that --steps was rounded up to whole rollouts, or "" if it was not."""
+    if config.total_steps == config.steps:
+        return ""
+    return (
+        f"note: --steps {config.steps} rounded up to {config.total_steps}: PPO collects whole rollouts of "
+        f"--n-envs x --n-steps = {config.rollout_size} steps"
+    )
 
 
 def graph_rrd_path(config: TrainConfig) -> Path:
@@ -108,6 +121,9 @@ def run(config: Config) -> int:
     from ..agent.explore.train import train
 
     tc = config.train_config()
+    note = rounding_note(tc)
+    if note:
+        print(note)
     hooks = []
     recorder = None
     if config.graph_rrd:
