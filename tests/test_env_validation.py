@@ -58,6 +58,7 @@ def test_low_level_rejects_wrong_shapes_and_non_numbers(low, action):
         ({"render_size": (True, 100)}, "whole pixels"),
         ({"render_size": 100}, "whole pixels"),
         ({"render_camera": 3}, "render_camera must be one of"),
+        ({"labels": 5}, "labels must be 'rules'"),
     ],
 )
 def test_kitchen_arguments_are_checked_with_the_packages_error(kwargs, match):
