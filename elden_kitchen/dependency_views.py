@@ -11,8 +11,13 @@ Entities written by `DependencyLogger` (at whatever time the target is at):
     deps/confidence                     Points2D + Arrows2D: every candidate edge coloured by its score
                                         (rerun's GraphEdges carry no colours, so this view does)
     deps/matrix                         Tensor: the child × parent score matrix (heatmap)
+    deps/table                          TextDocument: the scores as a table with the factor names,
+                                        edges (score >= threshold) in bold
     deps/ground_truth_matrix            Tensor: the ground-truth matrix as 0 / 1
+    deps/ground_truth_table             TextDocument: the ground truth as a named table (● an edge)
     deps/errors/false_positives, deps/errors/false_negatives   Scalars, when the truth is given
+
+Without predictions (`predictions=False`: no dynamics model) only the ground-truth entities exist.
 
 `TrainingGraphLogger` writes graph statistics and the mean graph over training under `train/graph`;
 `TrainingRecorder` is the hook that `elden-kitchen train --graph-rrd` passes to the training loop.
@@ -69,6 +74,8 @@ class DependencyLogger:
     threshold: a score >= threshold is an edge (ELDEN: |∂ prediction / ∂ input| >= ε; an
         ensemble vote fraction: 0.5)
     value_range: (low, high) of the colour scale and the heatmap; default (0, 2 × threshold)
+    predictions: whether predicted graphs will be logged; without, the predicted graph, the
+        confidence view and the error series are not declared (no empty views)
     """
 
     def __init__(
@@ -80,6 +87,7 @@ class DependencyLogger:
         threshold: float = 0.5,
         value_range: tuple[float, float] | None = None,
         root: str = "deps",
+        predictions: bool = True,
     ):
         self.rr = rerun_module()
         self.target = target
@@ -102,18 +110,21 @@ class DependencyLogger:
             )
         self.value_range = (lo, hi)
         self.root = root
+        self.predictions = predictions
         self._pos = _circle_layout(len(self.children), radius=150.0)
         self._log_nodes()
 
     def _log_nodes(self) -> None:
         rr, n = self.rr, len(self.children)
         colors = [_FACTOR_COLOR] * n + [_ACTION_COLOR]
-        for view in ("predicted", "ground_truth"):
+        for view in ("predicted", "ground_truth") if self.predictions else ("ground_truth",):
             self.target.log(
                 f"{self.root}/{view}",
                 rr.GraphNodes(node_ids=self.parents, labels=self.parents, positions=self._pos, colors=colors),
                 static=True,
             )
+        if not self.predictions:
+            return
         self.target.log(
             f"{self.root}/confidence/nodes",
             rr.Points2D(self._pos, radii=12.0, colors=colors, labels=self.parents, show_labels=True),
@@ -149,6 +160,8 @@ class DependencyLogger:
         s = None if scores is None else self._matrix(scores, "scores").astype(np.float32)
         if predicted is None and s is not None:
             predicted = s >= self.threshold
+        if (predicted is not None or s is not None) and not self.predictions:
+            raise ConfigError("this DependencyLogger was made with predictions=False; log ground truth only")
         if predicted is not None:
             p = self._matrix(predicted, "predicted").astype(bool)
             out["predicted"] = edges_of(p, self.parents, self.children)
@@ -162,6 +175,7 @@ class DependencyLogger:
                 rr.Tensor(s, dim_names=["child", "parent"], value_range=self.value_range),
             )
             self._log_confidence(s)
+            self.target.log(f"{self.root}/table", rr.TextDocument(self.table(s), media_type="text/markdown"))
         if ground_truth is not None:
             gt = self._matrix(ground_truth, "ground_truth").astype(bool)
             out["ground_truth"] = edges_of(gt, self.parents, self.children)
@@ -173,11 +187,33 @@ class DependencyLogger:
                 f"{self.root}/ground_truth_matrix",
                 rr.Tensor(gt.astype(np.float32), dim_names=["child", "parent"], value_range=[0, 1]),
             )
+            self.target.log(
+                f"{self.root}/ground_truth_table", rr.TextDocument(self.table(gt), media_type="text/markdown")
+            )
             if predicted is not None:
                 pred, truth = set(out["predicted"]), set(out["ground_truth"])
                 self.target.log(f"{self.root}/errors/false_positives", rr.Scalars(len(pred - truth)))
                 self.target.log(f"{self.root}/errors/false_negatives", rr.Scalars(len(truth - pred)))
         return out
+
+    def table(self, m: np.ndarray) -> str:
+        """A child × parent matrix as a Markdown table with the factor names: a boolean one as ●
+        (edge) or blank, a score one as values with edges (>= threshold) in bold; self entries —."""
+        a = np.asarray(m)
+        parents = self.parents[: a.shape[1]]
+        lines = ["| child ← parent | " + " | ".join(parents) + " |", "|---" * (len(parents) + 1) + "|"]
+        for i, child in enumerate(self.children):
+            cells = []
+            for j in range(len(parents)):
+                if i == j:
+                    cells.append("—")
+                elif a.dtype == bool:
+                    cells.append("●" if a[i, j] else " ")
+                else:
+                    v = f"{float(a[i, j]):.2f}"
+                    cells.append(f"**{v}**" if a[i, j] >= self.threshold else v)
+            lines.append(f"| **{child}** | " + " | ".join(cells) + " |")
+        return "\n".join(lines)
 
     def _log_confidence(self, s: np.ndarray) -> None:
         n = len(self.children)

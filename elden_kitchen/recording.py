@@ -52,38 +52,81 @@ def default_blueprint(
     *,
     cameras: Sequence[str] = (),
     dependencies: bool = False,
+    predictions: bool = False,
     root: str = "world",
+    eye: Sequence[float] | None = None,
+    look_target: Sequence[float] | None = None,
 ) -> Any:
-    """The default layout: the 3D scene beside the series, state timelines, text log and,
-    when asked, the camera frames and the dependency views (predicted vs ground-truth graph, the
-    child × parent score matrix and the confidence-coloured graph)."""
+    """The default layout, in three columns: the 3D scene (with `eye`, `look_target`: where the
+    viewer's camera starts and what it looks at [m, world frame]; None: the viewer frames everything)
+    above the text log and any camera frames; the series above two state timelines (`state/**`, and
+    the task stages `state/stage/**` when there are any); with `dependencies`, the ground-truth
+    dependency graph above its child × parent table, and with `predictions` (a dynamics model's
+    graphs were logged) the predicted graph, its score table and the confidence view beside them.
+    Views of things that are not logged are left out rather than shown empty."""
     rr = rerun_module()
     rrb = rr.blueprint
-    left: list[Any] = [rrb.Spatial3DView(origin=f"/{root}", name="Scene")]
-    left += [rrb.Spatial2DView(origin=f"/camera/{_part(rr, c)}", name=f"Camera {c}") for c in cameras]
-    right: list[Any] = [
-        rrb.TimeSeriesView(origin="/metrics", name="Series"),
-        rrb.StateTimelineView(origin="/state", name="States"),
-        rrb.TextLogView(origin="/log", name="Log"),
-    ]
-    if dependencies:
-        right.insert(
-            0,
-            rrb.Vertical(
-                rrb.Horizontal(
-                    rrb.GraphView(origin="/deps/predicted", name="Predicted graph"),
-                    rrb.GraphView(origin="/deps/ground_truth", name="Ground truth"),
-                ),
-                rrb.Tabs(
-                    rrb.Spatial2DView(origin="/deps/confidence", name="Confidence"),
-                    rrb.TensorView(origin="/deps/matrix", name="Scores (child × parent)"),
-                    rrb.TensorView(origin="/deps/ground_truth_matrix", name="Ground truth matrix"),
-                ),
-                row_shares=[1, 1],
-            ),
+    eye_controls = None
+    if eye is not None and look_target is not None and np.allclose(eye, look_target):
+        raise ConfigError(
+            f"eye {list(eye)} and look_target {list(look_target)} coincide; the view needs a direction"
         )
+    if eye is not None or look_target is not None:
+        eye_controls = rrb.EyeControls3D(
+            kind=rrb.components.Eye3DKind.Orbital,
+            position=None if eye is None else [float(v) for v in eye],
+            look_target=None if look_target is None else [float(v) for v in look_target],
+            eye_up=[0.0, 0.0, 1.0],
+        )
+    scene = rrb.Spatial3DView(origin=f"/{root}", name="Scene", eye_controls=eye_controls)
+    left: list[Any] = [scene]
+    left += [rrb.Spatial2DView(origin=f"/camera/{_part(rr, c)}", name=f"Camera {c}") for c in cameras]
+    left.append(rrb.TextLogView(origin="/log", name="Log"))
+    middle = rrb.Vertical(
+        rrb.TimeSeriesView(
+            origin="/metrics",
+            name="Series",
+            # Head room above 1 keeps the legend off the curves (most series live in [0, 1]).
+            axis_y=rrb.ScalarAxis(range=(-0.05, 1.75), zoom_lock=False),
+            plot_legend=rrb.PlotLegend(corner=rrb.components.Corner2D.LeftTop, visible=True),
+        ),
+        rrb.StateTimelineView(origin="/state", contents=["+ /state/**", "- /state/stage/**"], name="States"),
+        rrb.StateTimelineView(origin="/state/stage", name="Task stages"),
+        row_shares=[5, 3, 6],
+    )
+    columns: list[Any] = [rrb.Vertical(*left, row_shares=[5] + [2] * len(cameras) + [2]), middle]
+    shares = [5, 4]
+    if dependencies:
+        truth = rrb.Vertical(
+            rrb.GraphView(origin="/deps/ground_truth", name="Ground-truth dependencies"),
+            rrb.TextDocumentView(origin="/deps/ground_truth_table", name="Ground truth: child × parent"),
+            row_shares=[3, 2],
+        )
+        if predictions:
+            columns.append(
+                rrb.Vertical(
+                    rrb.Horizontal(
+                        rrb.GraphView(origin="/deps/predicted", name="Predicted dependencies"),
+                        rrb.GraphView(origin="/deps/ground_truth", name="Ground-truth dependencies"),
+                    ),
+                    rrb.Tabs(
+                        rrb.TextDocumentView(origin="/deps/table", name="Scores: child × parent"),
+                        rrb.TextDocumentView(
+                            origin="/deps/ground_truth_table", name="Ground truth: child × parent"
+                        ),
+                        rrb.Spatial2DView(origin="/deps/confidence", name="Confidence"),
+                        rrb.TensorView(origin="/deps/matrix", name="Score heatmap"),
+                    ),
+                    rrb.TimeSeriesView(origin="/deps/errors", name="Edge errors vs ground truth"),
+                    row_shares=[3, 3, 1],
+                )
+            )
+            shares = [4, 3, 4]
+        else:
+            columns.append(truth)
+            shares = [9, 7, 7]
     return rrb.Blueprint(
-        rrb.Horizontal(rrb.Vertical(*left), rrb.Vertical(*right), column_shares=[3, 2]),
+        rrb.Horizontal(*columns, column_shares=shares),
         collapse_panels=True,
     )
 
@@ -127,7 +170,11 @@ class RecorderConfig:
     root: entity path under which the scene goes
     geom_groups: geom groups that are drawn (MuJoCo's viewer shows 0, 1, 2; collision geoms
         conventionally live in group 3); geoms with alpha 0 at construction are never drawn
-    plane_extent: half size [m] of a plane whose size is 0 (infinite in MuJoCo)
+    plane_extent: half size [m] of a plane whose size is 0 (infinite in MuJoCo), when nothing
+        else is drawn to size it by
+    plane_margin: a plane is drawn only as far as the rest of the scene reaches (at the first
+        recorded state) plus this margin [m]: MuJoCo floors are often far larger than the scene,
+        and a huge slab pushes the viewer's camera back until the scene is a speck
     plane_thickness: thickness [m] of the flat box that stands for a plane (its top at z = 0)
     track_colors: re-colour a geom at the step its effective colour (`geom_rgba`, or its
         material's) changes, so glowing burners and browning food show in the replay
@@ -140,6 +187,7 @@ class RecorderConfig:
     root: str = "world"
     geom_groups: tuple[int, ...] = (0, 1, 2)
     plane_extent: float = 2.0
+    plane_margin: float = 0.3
     plane_thickness: float = 0.002
     track_colors: bool = True
     cameras: tuple[str, ...] = ()
@@ -152,9 +200,10 @@ class RecorderConfig:
             raise ConfigError(f"root {self.root!r} must be a relative entity path such as 'world'")
         if any(not 0 <= g <= 5 for g in self.geom_groups):
             raise ConfigError(f"geom_groups {self.geom_groups} must be MuJoCo groups 0..5")
-        if not (self.plane_extent > 0 and self.plane_thickness > 0):
+        if not (self.plane_extent > 0 and self.plane_thickness > 0 and self.plane_margin >= 0):
             raise ConfigError(
-                f"plane_extent {self.plane_extent} and plane_thickness {self.plane_thickness} must be > 0 [m]"
+                f"plane_extent {self.plane_extent} and plane_thickness {self.plane_thickness} must be > 0 [m], "
+                f"plane_margin {self.plane_margin} >= 0 [m]"
             )
         if not self.camera_period > 0:
             raise ConfigError(f"camera_period must be > 0 [s], got {self.camera_period}")
@@ -186,6 +235,20 @@ def _vertex_normals(vert: np.ndarray, face: np.ndarray) -> np.ndarray:
     return out / np.where(norm > 0, norm, 1.0)
 
 
+def _texture_means(m: mujoco.MjModel) -> np.ndarray:
+    """(nmat, 3) the mean colour in [0, 1] of each material's RGB texture (ones without one)."""
+    out = np.ones((m.nmat, 3), np.float32)
+    role = int(mujoco.mjtTextureRole.mjTEXROLE_RGB)
+    for k in range(m.nmat):
+        t = int(m.mat_texid[k, role])
+        if t < 0 or int(m.tex_nchannel[t]) < 3:
+            continue
+        n, c = int(m.tex_height[t] * m.tex_width[t]), int(m.tex_nchannel[t])
+        texels = np.asarray(m.tex_data[m.tex_adr[t] : m.tex_adr[t] + n * c]).reshape(n, c)
+        out[k] = texels[:, :3].mean(axis=0) / 255.0
+    return out
+
+
 _SUPPORTED = {
     int(mujoco.mjtGeom.mjGEOM_PLANE),
     int(mujoco.mjtGeom.mjGEOM_SPHERE),
@@ -202,6 +265,8 @@ class _Episode:
     """Everything buffered until the episode ends."""
 
     index: int
+    label: str = ""
+    skills: int = 0  # `next_skill` calls
     rows: list[tuple[int, int, float]] = field(default_factory=list)  # per recorded state
     xpos: list[np.ndarray] = field(default_factory=list)  # (B, 3) each
     xquat: list[np.ndarray] = field(default_factory=list)  # (B, 4) wxyz each
@@ -253,6 +318,7 @@ class SceneRecorder:
         self.body_entities = {
             b: f"{config.root}/{_part(rr, m.body(b).name or f'body_{b}')}" for b in range(m.nbody)
         }
+        self._texture_rgb = _texture_means(m)  # (nmat, 3): rerun draws no textures, so their mean colour
         rgba = self._effective_rgba(np.arange(m.ngeom))
         groups = set(config.geom_groups)
         self.geom_entities: dict[int, str] = {}
@@ -289,7 +355,7 @@ class SceneRecorder:
         self.stream.log(config.root, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
 
     # ------------------------------------------------------------------ the scene
-    def _primitive(self, g: int, rgba: np.ndarray) -> Any:
+    def _primitive(self, g: int, rgba: np.ndarray, data: mujoco.MjData) -> Any:
         """The rerun archetype of geom `g` in its own frame, coloured `rgba` (uint8)."""
         rr, m, cfg = self.rr, self.model, self.config
         t, s = int(m.geom_type[g]), m.geom_size[g]
@@ -307,8 +373,9 @@ class SceneRecorder:
         if t == int(G.mjGEOM_CYLINDER):
             return rr.Cylinders3D(lengths=[2 * s[1]], radii=[s[0]], centers=[[0, 0, 0]], **kw)
         if t == int(G.mjGEOM_PLANE):
-            hx = s[0] if s[0] > 0 else cfg.plane_extent
-            hy = s[1] if s[1] > 0 else cfg.plane_extent
+            reach = self._reach_in_plane(g, data)
+            hx, hy = (min(v if v > 0 else np.inf, reach) for v in s[:2])
+            hx, hy = (v if np.isfinite(v) else cfg.plane_extent for v in (hx, hy))
             ht = cfg.plane_thickness / 2
             return rr.Boxes3D(half_sizes=[[hx, hy, ht]], centers=[[0, 0, -ht]], **kw)
         if t == int(G.mjGEOM_MESH):
@@ -323,6 +390,22 @@ class SceneRecorder:
             )
         return None
 
+    def _reach_in_plane(self, plane: int, data: mujoco.MjData) -> float:
+        """How far [m] the other drawn geoms reach from the plane's origin along its x and y axes
+        (their bounding boxes), plus the margin; inf when nothing else is drawn."""
+        m = self.model
+        others = np.array([g for g in self._geoms if int(m.geom_type[g]) != int(mujoco.mjtGeom.mjGEOM_PLANE)])
+        if len(others) == 0:
+            return np.inf
+        rp = data.geom_xmat[plane].reshape(3, 3)
+        rg = data.geom_xmat[others].reshape(-1, 3, 3)  # (n, 3, 3)
+        center, half = m.geom_aabb[others, :3], m.geom_aabb[others, 3:]  # in each geom's frame
+        world = data.geom_xpos[others] + np.einsum("nij,nj->ni", rg, center)
+        local = (world - data.geom_xpos[plane]) @ rp  # (n, 3) box centres in the plane's frame
+        rel = np.abs(np.einsum("ji,njk->nik", rp, rg))  # |R_plane^T R_geom|
+        extent = np.abs(local[:, :2]) + np.einsum("nij,nj->ni", rel, half)[:, :2]
+        return float(extent.max() + self.config.plane_margin)
+
     def _effective_rgba(self, geoms: np.ndarray | None = None) -> np.ndarray:
         """(G, 4) the colour MuJoCo draws: geom_rgba unless it is the default and a material is set."""
         m = self.model
@@ -332,6 +415,7 @@ class SceneRecorder:
         use_mat = (mat >= 0) & np.all(rgba == _DEFAULT_RGBA, axis=1)
         if use_mat.any():
             rgba[use_mat] = m.mat_rgba[mat[use_mat]]
+            rgba[use_mat, :3] *= self._texture_rgb[mat[use_mat]]
         return rgba
 
     def _log_scene_changes(self, data: mujoco.MjData) -> None:
@@ -364,7 +448,7 @@ class SceneRecorder:
             geom, entity = int(g[i]), self.geom_entities[int(g[i])]
             color = colors[i]
             if i in reshaped:
-                arch = self._primitive(geom, color)
+                arch = self._primitive(geom, color, data)
                 if geom in self._kind and (arch is None or type(arch) is not self._kind[geom]):
                     self.log(entity, rr.Clear(recursive=False))  # the old primitive's components
                 if arch is None:  # changed to a type rerun cannot draw
@@ -444,7 +528,7 @@ class SceneRecorder:
         self._record(data)
         text = f"episode {self._episode.index} begins" + (f": {label}" if label else "")
         self.log_text(text, entity="log/episode")
-        self.log_state("episode", str(self._episode.index))
+        self._episode.label = label or ""
 
     def step(self, data: mujoco.MjData) -> None:
         """Record the state after one control step."""
@@ -458,6 +542,7 @@ class SceneRecorder:
         if self._episode is None:
             raise EldenKitchenError("next_skill called outside an episode; call begin_episode first")
         self._skill_step += 1
+        self._episode.skills += 1
         if label is not None:
             self.log_text(label, entity="log/skill")
         return self._skill_step
@@ -521,9 +606,28 @@ class SceneRecorder:
                 self._set_time(*now)
                 last = now
             self.stream.log(entity, *archetypes)
-        self.stream.flush()
         last_c, last_s, last_t = ep.rows[-1]
         self._next_start = (last_c + 1, last_s + 1, last_t + float(self.model.opt.timestep))
+        # The episode's end, one step after its last state (where the next episode would begin):
+        # the final states are held to here, so a change at the last step (a stove switched off,
+        # the last stage done) has a width in the viewer's state timelines, even at the file's end.
+        self._set_time(*self._next_start)
+        for name, value in self._states.items():
+            self.stream.log(f"state/{name}", rr.StateChange(state=value))
+        self.stream.log(
+            "episode",
+            rr.DynamicArchetype(
+                "Episode",
+                components={
+                    "index": [ep.index],
+                    "label": [ep.label],
+                    "control_steps": [len(ep.rows) - 1],
+                    "skill_steps": [ep.skills],
+                    "interrupted": [interrupted or ""],
+                },
+            ),
+        )
+        self.stream.flush()
         self._episode = None
 
     def _time_columns(self, steps: np.ndarray, times: np.ndarray) -> list[Any]:
@@ -535,6 +639,33 @@ class SceneRecorder:
         ]
 
     # ------------------------------------------------------------------ series, states, text
+    def declare_series(
+        self, name: str, color: Sequence[float] | None = None, label: str | None = None
+    ) -> None:
+        """Name series `metrics/<name>` in the legend (`label`, default its last path part) and fix
+        its RGBA colour in [0, 1] (default: the viewer picks one). Optional: `log_scalars` declares
+        an undeclared series with the defaults."""
+        self._series.add(name)
+        kw: dict[str, Any] = {"names": [label or name.split("/")[-1]]}
+        if color is not None:
+            kw["colors"] = [_u8(np.asarray(color, np.float64))]
+        self.stream.log(f"metrics/{name}", self.rr.SeriesLines(**kw), static=True)
+
+    def label_body(self, body: str | int, text: str, offset: Sequence[float] = (0.0, 0.0, 0.05)) -> None:
+        """Show `text` next to a body in the 3D view (it moves with the body); `offset` [m] in the
+        body's frame."""
+        m = self.model
+        b = body if isinstance(body, int) else mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body)
+        if not 0 <= b < m.nbody:
+            raise InvalidNameError("body", str(body), [m.body(i).name for i in range(m.nbody)])
+        self.stream.log(
+            f"{self.body_entities[b]}/label",
+            self.rr.Points3D(
+                [offset], radii=0.004, labels=[text], show_labels=True, colors=[[255, 255, 255]]
+            ),
+            static=True,
+        )
+
     def log_scalars(self, values: Mapping[str, float]) -> None:
         """Buffer one value per series (`metrics/<name>`; a '/' in a name nests it) at the current time."""
         ep = self._episode
@@ -543,10 +674,7 @@ class SceneRecorder:
         now = (self._control_step, self._skill_step, self._sim_time)
         for name, value in values.items():
             if name not in self._series:
-                self._series.add(name)
-                self.stream.log(
-                    f"metrics/{name}", self.rr.SeriesLines(names=[name.split("/")[-1]]), static=True
-                )
+                self.declare_series(name)
             srows, vals = ep.scalars.setdefault(name, ([], []))
             srows.append(now)
             vals.append(float(value))
@@ -586,6 +714,12 @@ class SceneRecorder:
 
 
 # ---------------------------------------------------------------------- recording an env
+STAGE_VALUES = ("pending", "done")
+STAGE_COLORS = ((0.42, 0.42, 0.45, 1.0), (0.2, 0.75, 0.3, 1.0))  # grey, green
+REWARD_COLOR = (0.95, 0.95, 0.95, 1.0)  # white: the sparse reward spikes at success
+STAGE_COLOR = (0.25, 0.6, 1.0, 1.0)  # blue
+
+
 class Policy(Protocol):
     def reset(self) -> None: ...
 
@@ -618,6 +752,7 @@ def record_episodes(
     on_control_step: Callable[[SceneRecorder], None] | None = None,
     on_skill_step: Callable[[SceneRecorder, Any, Any, float, dict], None] | None = None,
     outcome_key: str = "skill_result",
+    skill_text: Callable[[Any, dict], tuple[str, str]] | None = None,
     dependencies: Any = None,
     scorer: Callable[[Any, Any, Any], Any] | None = None,
 ) -> list[EpisodeRecord]:
@@ -626,10 +761,13 @@ def record_episodes(
     The env's unwrapped object must expose `model` and `data`. If it also has
     `control_callbacks` (a list of zero-argument callables it calls after every control step),
     every control step is recorded; otherwise one state per `env.step`. Per skill step the
-    recorder logs the action as text (`log/skill`: "skill k: LABEL" before it runs and, when
-    `info[outcome_key]` exists, "skill k: LABEL → OUTCOME" after), the reward (`metrics/reward`)
-    and, when the env reports them, `info["normalized_stage"]` (`metrics/normalized_stage`) and
-    `info["stages"]` (state timelines `stage/<name>`: done / pending). With `dependencies` (a
+    recorder logs the action as one text line at the skill's step (`log/skill`: "skill k: TEXT",
+    k counting from 1 in each episode, so in the first episode k is the `skill_step`; TEXT is
+    `skill_text(action, info)`'s (text, level), by default "LABEL → OUTCOME" with
+    `action_label(action)`, called before the step, and `info[outcome_key]`), the reward
+    (`metrics/reward`) and, when the env reports them, `info["normalized_stage"]`
+    (`metrics/normalized_stage`) and `info["stages"]` (state timelines `state/stage/<k>_<name>`,
+    k = 1, 2, ... in the env's order: pending / done). With `dependencies` (a
     `DependencyLogger`) it logs `scorer(obs, action, next_obs)` (a child × parent score matrix;
     None: no prediction) beside `info["local_dependencies"]`. `on_control_step(recorder)` and
     `on_skill_step(recorder, action, obs, reward, info)` add env-specific series and states.
@@ -644,6 +782,9 @@ def record_episodes(
     callbacks = getattr(base, "control_callbacks", None)
     out: list[EpisodeRecord] = []
     n_control = 0
+    stages_declared: set[str] = set()
+    stage_series = False
+    recorder.declare_series("reward", REWARD_COLOR)
 
     def on_control() -> None:
         nonlocal n_control
@@ -666,22 +807,40 @@ def record_episodes(
                     if max_skill_steps is not None and skills >= max_skill_steps:
                         break
                     action = policy(obs)
-                    label = f"skill {skills}: {action_label(action)}"
-                    recorder.next_skill(label)
-                    prev = obs
-                    obs, reward, terminated, truncated, info = env.step(action)
+                    label = action_label(action)
+                    recorder.next_skill()
                     skills += 1
+                    prev = obs
+                    try:
+                        obs, reward, terminated, truncated, info = env.step(action)
+                    except BaseException as e:
+                        recorder.log_text(
+                            f"skill {skills}: {label} → raised {type(e).__name__}", entity="log/skill",
+                            level="ERROR",
+                        )  # fmt: skip
+                        raise
                     if callbacks is None:
                         on_control()
                     total += float(reward)
+                    if "normalized_stage" in info and not stage_series:
+                        stage_series = True
+                        recorder.declare_series("normalized_stage", STAGE_COLOR, "normalized stage")
                     scalars = {"reward": float(reward)}
                     if "normalized_stage" in info:
                         scalars["normalized_stage"] = float(info["normalized_stage"])
                     recorder.log_scalars(scalars)
-                    for stage, done in info.get("stages", {}).items():
-                        recorder.log_state(f"stage/{stage}", "done" if done else "pending")
-                    if outcome_key in info:
-                        recorder.log_text(f"{label} → {info[outcome_key]}", entity="log/skill")
+                    for k_stage, (stage, done) in enumerate(info.get("stages", {}).items(), start=1):
+                        lane = f"stage/{k_stage}_{stage}"  # numbered: the viewer sorts lanes by name
+                        if lane not in stages_declared:
+                            stages_declared.add(lane)
+                            recorder.declare_state(lane, STAGE_VALUES, STAGE_COLORS)
+                        recorder.log_state(lane, STAGE_VALUES[bool(done)])
+                    if skill_text is not None:
+                        text, level = skill_text(action, info)
+                    else:
+                        outcome = info.get(outcome_key)
+                        text, level = (label if outcome is None else f"{label} → {outcome}"), "INFO"
+                    recorder.log_text(f"skill {skills}: {text}", entity="log/skill", level=level)
                     if dependencies is not None:
                         scores = None if scorer is None else scorer(prev, action, obs)
                         dependencies.log(scores, ground_truth=info.get("local_dependencies"))

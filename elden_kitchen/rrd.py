@@ -177,13 +177,59 @@ class Rrd:
             out[name] = {"min": float(v.min()), "max": float(v.max()), "rows": len(v)}
         return out
 
+    def views(self) -> list[dict[str, Any]]:
+        """The views of the file's blueprint (the layout the viewer opens with), each a dict:
+        kind (rerun's class: "3D", "TimeSeries", "Graph", ...), name, origin, contents (queries),
+        and the view's properties as {"Archetype:field": value} (e.g. "EyeControls3D:position")."""
+        chunk = require("rerun.chunk", "viz", "reading a .rrd file")
+        reader = chunk.RrdReader(str(self.path))
+        blueprints = reader.blueprints()
+        if not blueprints:
+            return []
+        views: dict[str, dict[str, Any]] = {}
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            chunks = list(reader.stream(store=blueprints[0]).collect().stream().to_chunks())
+        for c in chunks:
+            parts = c.entity_path.strip("/").split("/")
+            if parts[0] != "view" or len(parts) < 2:
+                continue
+            v = views.setdefault(parts[1], {"properties": {}})
+            rb = c.to_record_batch()
+            for n in rb.schema.names:
+                if ":" not in n:
+                    continue
+                value = rb.column(n).to_pylist()[-1]
+                value = value[0] if isinstance(value, list) and len(value) == 1 else value
+                if n == "ViewBlueprint:class_identifier":
+                    v["kind"] = value
+                elif n == "ViewBlueprint:display_name":
+                    v["name"] = value
+                elif n == "ViewBlueprint:space_origin":
+                    v["origin"] = value
+                elif n == "ViewContents:query":
+                    v["contents"] = rb.column(n).to_pylist()[-1]
+                elif len(parts) > 2:
+                    v["properties"][n] = value
+        return [v for v in views.values() if "kind" in v]
+
     def _of(self, entity: str) -> Iterable[Any]:
         return (c for c in self.chunks if c.entity_path == entity)
 
     # ------------------------------------------------------------------ summary
+    def episodes(self) -> list[dict[str, Any]]:
+        """One dict per finished episode, from the recorder's `/episode` markers: index, label,
+        control_steps and skill_steps taken (the reset state is no step), interrupted ("" if not)."""
+        fields = ("index", "label", "control_steps", "skill_steps", "interrupted")
+        cols = {f: self.rows("/episode", f"Episode:{f}", "control_step").values for f in fields}
+        n = len(cols["index"])
+        return [{f: cols[f][k][0] if len(cols[f]) == n else None for f in fields} for k in range(n)]
+
     def summary(self) -> dict[str, Any]:
         """What the file holds: recordings, entities (rows, static or not, components),
-        timelines (ranges), and the steps it covers (distinct control and skill steps, episodes)."""
+        timelines (ranges), and the steps it covers: episodes, and the control and skill steps
+        they took (as `elden-kitchen record` counts them; a file with no episode markers, from an
+        older recorder: distinct timeline values)."""
         entities: dict[str, dict[str, Any]] = {}
         steps: dict[str, set[int]] = {"control_step": set(), "skill_step": set()}
         for c in self.chunks:
@@ -201,7 +247,19 @@ class Rrd:
                     steps[name] |= set(rb.column(name).to_pylist())
         for e in entities.values():
             e["components"] = sorted(e["components"])
-        episodes = len(self.rows("/state/episode", "StateChange:state", "control_step"))
+        episodes = self.episodes()
+        if episodes:
+            counts = {
+                "control_steps": sum(int(e["control_steps"]) for e in episodes),
+                "skill_steps": sum(int(e["skill_steps"]) for e in episodes),
+                "episodes": len(episodes),
+            }
+        else:
+            counts = {
+                "control_steps": len(steps["control_step"]),
+                "skill_steps": len(steps["skill_step"]),
+                "episodes": len(self.rows("/state/episode", "StateChange:state", "control_step")),
+            }
         return {
             "path": str(self.path),
             "bytes": self.path.stat().st_size,
@@ -212,11 +270,7 @@ class Rrd:
             "truncated": self.truncated,
             "entities": dict(sorted(entities.items())),
             "timelines": self.timelines(),
-            "steps": {
-                "control_steps": len(steps["control_step"]),
-                "skill_steps": len(steps["skill_step"]),
-                "episodes": episodes,
-            },
+            "steps": counts,
         }
 
 
@@ -238,8 +292,8 @@ def format_summary(summary: dict[str, Any], *, max_entities: int = 40) -> str:
     lines = [
         f"{s['path']}: {s['bytes'] / 1e6:.2f} MB, application {s['application_id']!r}, "
         f"recording {', '.join(s['recordings'])}, {state}",
-        f"episodes {s['steps']['episodes']}, control steps {s['steps']['control_steps']}, "
-        f"skill steps {s['steps']['skill_steps']}",
+        f"episodes {s['steps']['episodes']}, skills {s['steps']['skill_steps']}, "
+        f"control steps {s['steps']['control_steps']}",
         "timelines:",
     ]
     for name, t in s["timelines"].items():

@@ -213,12 +213,16 @@ def test_series_states_and_texts_read_back(recorded):
     assert reward.first().tolist() == truth["reward"]
     texts = rrd.rows("log/skill", "TextLog:text")
     assert [v[0] for v in texts.values] == truth["texts"]
-    # A state is logged on change only, and at each episode's first value.
+    # A state is logged on change only, at each episode's first value, and once more one step
+    # after the episode's last state (so its final value has a width in the viewer).
     expected = []
     for ep, skills in enumerate(EPISODE_SKILLS):
         phases = truth["phase"][sum(EPISODE_SKILLS[:ep]) :][:skills]
-        expected += [p for i, p in enumerate(phases) if i == 0 or p != phases[i - 1]]
-    assert [v[0] for v in rrd.rows("state/phase", "StateChange:state").values] == expected
+        expected += [p for i, p in enumerate(phases) if i == 0 or p != phases[i - 1]] + [phases[-1]]
+    phase = rrd.rows("state/phase", "StateChange:state")
+    assert [v[0] for v in phase.values] == expected
+    ends = np.cumsum([1 + s * CTRL_PER_SKILL for s in EPISODE_SKILLS])  # one past each last state
+    assert phase.times[-1] == ends[-1] == rrd.timelines()["control_step"]["max"]
     episodes = rrd.rows("log/episode", "TextLog:text")
     assert [v[0] for v in episodes.values] == [
         "episode 0 begins: test episode 0",
@@ -242,9 +246,9 @@ def test_timelines_run_on_across_episodes(recorded):
     assert skill[first] == EPISODE_SKILLS[0] + 1  # episode 1 starts on a fresh skill step
     summary = summarize_rrd(recorded[0])
     assert set(summary["timelines"]) == {"control_step", "skill_step", "sim_time"}
-    assert summary["steps"] == {
-        "control_steps": n_states(),
-        "skill_steps": sum(EPISODE_SKILLS) + len(EPISODE_SKILLS),
+    assert summary["steps"] == {  # steps taken: the reset states are none
+        "control_steps": n_states() - len(EPISODE_SKILLS),
+        "skill_steps": sum(EPISODE_SKILLS),
         "episodes": 2,
     }
     assert summary["complete"] and summary["blueprint"] and not summary["truncated"]
@@ -557,19 +561,21 @@ def test_record_episodes_records_every_control_step_of_an_env(tmp_path):
     assert seen == [1, 0, 1, 1, 0, 1]
     rrd = Rrd(path)
     assert len(rrd.rows("world/ball", "Transform3D:translation")) == 2 * (1 + 10)
-    texts = [v[0] for v in rrd.rows("log/skill", "TextLog:text").values]
-    assert texts == [
-        "skill 0: PUSH", "skill 0: PUSH → pushed", "skill 1: WAIT", "skill 1: WAIT → waited",
-        "skill 2: PUSH", "skill 2: PUSH → pushed",
+    texts = rrd.rows("log/skill", "TextLog:text", "skill_step")
+    # One line per skill, at its skill step: skill k of the first episode at skill_step k.
+    assert [v[0] for v in texts.values] == [
+        "skill 1: PUSH → pushed", "skill 2: WAIT → waited", "skill 3: PUSH → pushed",
     ] * 2  # fmt: skip
+    assert texts.times.tolist() == [1, 2, 3, 5, 6, 7]  # episode 1's reset state is skill_step 4
     gt = rrd.rows("deps/ground_truth", "GraphEdges:edges", "skill_step")
     pushed = [{"first": "action", "second": "ball"}]
     assert gt.values == [pushed, [], pushed] * 2  # info["local_dependencies"], one graph per skill
     pred = rrd.rows("deps/predicted", "GraphEdges:edges", "skill_step")
     wait = [{"first": "ball", "second": "box"}]  # scores >= 0.5: ball -> box always, action -> ball on a push
     assert pred.values == [pushed + wait, wait, pushed + wait] * 2
-    stage = rrd.rows("state/stage/pushed", "StateChange:state")
-    assert [v[0] for v in stage.values] == ["done", "done"]
+    stage = rrd.rows("state/stage/1_pushed", "StateChange:state")
+    assert [v[0] for v in stage.values] == ["done", "done"] * 2  # each episode's first, and held at its end
+    assert rrd.static("state/stage/1_pushed")["StateConfiguration:values"] == ["pending", "done"]
     assert len(rrd.rows("metrics/ball_x", "Scalars:scalars")) == 20
     assert rrd.rows("metrics/reward", "Scalars:scalars", "skill_step").first().tolist() == [1, 0, 1] * 2
 
@@ -580,12 +586,13 @@ def test_replay_headless_prints_the_summary_and_how_to_open_it(recorded, capsys,
     path = str(recorded[0])
     assert cli.main(["replay", path]) == 0
     out = capsys.readouterr().out
-    assert f"episodes 2, control steps {n_states()}" in out
+    steps = n_states() - len(EPISODE_SKILLS)  # the reset states are no steps
+    assert f"episodes 2, skills {sum(EPISODE_SKILLS)}, control steps {steps}" in out
     assert "/world/ball/ball" in out and "Ellipsoids3D" in out
     assert f"To watch it, on a machine with a display: rerun {path}" in out
     assert cli.main(["replay", path, "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
-    assert summary["steps"]["control_steps"] == n_states()
+    assert summary["steps"]["control_steps"] == steps
 
 
 def test_replay_opens_the_viewer_where_a_display_exists(recorded, monkeypatch, capsys):

@@ -21,12 +21,8 @@ import torch
 
 from ..collect import make_env
 from ..errors import AgentConfigError
-from ..spec import SpecView
-from .checkpoint import load_checkpoint
-from .config import TrainConfig
-from .ppo_file import load_ppo
+from .policy import load_policy
 from .train import import_modules
-from .vec_env import PolicyObservation
 
 
 @dataclass(frozen=True)
@@ -50,31 +46,25 @@ class Evaluation:
 
 
 def evaluate(
-    checkpoint: str | Path,
+    policy: str | Path,
     episodes: int = 20,
     seed: int = 0,
     deterministic: bool = False,
     setup_modules: Sequence[str] = (),
 ) -> Evaluation:
-    """Run the checkpoint's policy for `episodes` seeded episodes of its env (see the module docstring)."""
+    """Run a trained policy for `episodes` seeded episodes of its env (see the module docstring).
+
+    policy: a `train` run folder, its checkpoint.pt or its policy.zip (`policy.load_policy`)"""
     if episodes < 1:
         raise AgentConfigError(f"episodes must be >= 1, got {episodes}")
     import_modules(setup_modules)
-    payload = load_checkpoint(checkpoint)
-    config = TrainConfig.from_dict(payload["config"])
-    spec = SpecView.from_dict(payload["spec"])
-    probe = make_env(config.env)
-    raw_space, action_space = probe.observation_space, probe.action_space
-    probe.close()
-    encoder = PolicyObservation(spec, onehot=config.policy_obs == "onehot", raw_space=raw_space)
-    model = load_ppo(payload["ppo"], config, encoder.space, action_space)
+    trained = load_policy(policy)
     torch.manual_seed(seed)
 
     def act(obs: Any) -> Any:
-        action, _ = model.predict(encoder.single(obs), deterministic=deterministic)
-        return action.item() if spec.action_n else action
+        return trained.act(obs, deterministic=deterministic)
 
-    return _run_episodes(config.env, config.method, int(payload["num_timesteps"]), act, episodes, seed)
+    return _run_episodes(trained.env, trained.method, trained.step, act, episodes, seed)
 
 
 def evaluate_random(

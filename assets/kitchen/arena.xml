@@ -29,8 +29,11 @@
       <geom name="counter_cabinet" type="box" size="0.53 0.68 0.43" pos="0.35 0 0.43" material="cabinet_mat"/>
       <site name="arm_mount" pos="0 0 0.9" size="0.01" group="4"/>
     </body>
-    <camera name="overview" pos="1.25 -0.85 1.7" xyaxes="0.715 0.699 0 -0.362 0.371 0.855" fovy="45"/>
-    <camera name="front" pos="1.4 0 1.5" xyaxes="0 1 0 -0.501 0 0.865" fovy="50"/>
+    <!-- Both cameras frame the whole counter top and the arm at its home pose with a few % margin
+         (tests/test_render.py projects them): the overview from the front right, 35 deg down; the front
+         view from the far side of the counter, facing the arm, 28 deg down. -->
+    <camera name="overview" pos="1.78 -1.074 2.245" xyaxes="0.643 0.766 0 -0.439 0.369 0.819" fovy="45"/>
+    <camera name="front" pos="1.754 0 1.917" xyaxes="0 1 0 -0.469 0 0.883" fovy="50"/>
   </worldbody>
   <equality>
     <!-- Melted butter: switched on at run time by elden_kitchen/sim.py, which sets its relative pose, so the

@@ -1,4 +1,7 @@
-"""`elden-kitchen evaluate CHECKPOINT`: success rate and normalized stage over N seeded episodes."""
+"""`elden-kitchen evaluate POLICY`: success rate and normalized stage over N seeded episodes.
+
+POLICY is what `elden-kitchen record --policy` takes too: a `train` run folder, its checkpoint.pt or
+its policy.zip (one rule: `agent.explore.policy.load_policy`)."""
 
 from __future__ import annotations
 
@@ -13,7 +16,9 @@ from .train import SETUP_MODULES, agent_errors_as_config_errors
 
 @dataclass(frozen=True)
 class Config:
-    checkpoint: str = field(metadata={"help": "a run folder or its checkpoint.pt", "positional": True})
+    policy: str = field(
+        metadata={"help": "a `train` run folder, its checkpoint.pt or its policy.zip", "positional": True}
+    )
     episodes: int = field(default=20, metadata={"help": "episodes; episode k is reset with seed + k"})
     seed: int = field(default=0, metadata={"help": "first episode seed (also seeds action sampling)"})
     deterministic: bool = field(
@@ -39,7 +44,7 @@ def run(config: Config) -> int:
     from ..agent.explore.evaluate import evaluate
 
     ev = agent_errors_as_config_errors(evaluate)(
-        config.checkpoint, config.episodes, config.seed, config.deterministic, SETUP_MODULES
+        config.policy, config.episodes, config.seed, config.deterministic, SETUP_MODULES
     )
     d = ev.to_dict()
     if config.out:
