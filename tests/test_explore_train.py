@@ -194,7 +194,7 @@ def test_bad_arguments_exit_2_with_the_valid_choices(tmp_path, capsys):
     assert main(["train", "--env", "elden_kitchen/Thawing-v0", "--batch-size", "900"]) == 2
     assert "batch_size 900 exceeds the rollout size" in capsys.readouterr().err
     assert main(["evaluate", str(tmp_path / "missing")]) == 2
-    assert "no checkpoint at" in capsys.readouterr().err
+    assert "no policy at" in capsys.readouterr().err
 
 
 def test_resume_with_a_different_config_names_the_differences(tmp_path, capsys):
