@@ -136,7 +136,7 @@ def test_unusable_policy_paths_are_one_clear_error(kitchen_run, tmp_path, capsys
     else:
         p = tmp_path / "checkpoint.pt"
         p.write_bytes(b"not a checkpoint")
-        needle = "not a readable checkpoint"
+        needle = "not a checkpoint"
     for argv in (["record", "--policy", str(p), "--out", str(tmp_path / "x.rrd")], ["evaluate", str(p)]):
         assert main(argv) == 2
         err = capsys.readouterr().err.strip()

@@ -93,9 +93,9 @@ class Config:
 
 def check_output(out: str) -> Path:
     """The output path, if a recording can be written there; else ConfigError saying why."""
+    check_output_file(out)
     if Path(out).suffix != ".rrd":
         raise ConfigError(f"--out {out!r} must end in .rrd, e.g. episode.rrd")
-    check_output_file(out)
     return Path(out)
 
 
