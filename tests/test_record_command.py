@@ -292,3 +292,23 @@ def test_a_successful_record_replaces_the_old_file(tmp_path):
     assert main(["record", "--max-skills", "2", "--out", str(out)]) == 0
     assert Rrd(out).summary()["steps"]["skill_steps"] == 2
     assert [p.name for p in tmp_path.iterdir()] == ["ep.rrd"]
+
+
+def test_an_interrupted_record_keeps_the_old_file_and_says_where_the_finished_episodes_are(
+    tmp_path, monkeypatch, capsys
+):
+    import elden_kitchen.recording as recording
+
+    out = tmp_path / "good.rrd"
+    out.write_bytes(b"old recording")
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(recording, "record_episodes", interrupted)
+    assert main(["record", "--max-skills", "2", "--out", str(out)]) == 130
+    assert out.read_bytes() == b"old recording"
+    err = capsys.readouterr().err
+    partial = [p for p in tmp_path.iterdir() if p.name.endswith(".partial.rrd")]
+    assert len(partial) == 1 and str(partial[0]) in err and "left as it was" in err
+    assert Rrd(partial[0]).summary()["steps"]["episodes"] == 0  # readable, holds what had finished
