@@ -133,6 +133,20 @@ class DynamicsConfig:
     reduce: Literal["max", "norm"] = field(
         default="max", metadata={"help": "how a factor's Jacobian entries become one score"}
     )
+    graph_score: Literal["jacobian", "probe"] = field(
+        default="jacobian",
+        metadata={
+            "help": "ELDEN's graph: 'jacobian' (exact, one backward per output slot) or 'probe' "
+            "(graph_probes random projections of the outputs, one backward each; an estimate)"
+        },
+    )
+    graph_probes: int = field(default=1, metadata={"help": "random projections for graph_score='probe'"})
+    graph_top_classes: int = field(
+        default=0,
+        metadata={
+            "help": "differentiate only the k most likely classes of each categorical output (0 = all)"
+        },
+    )
     grad_clip: float = field(default=10.0, metadata={"help": "gradient-norm clip (0 turns it off)"})
     delta_std_floor: float = field(
         default=1e-2,
@@ -167,6 +181,13 @@ class DynamicsConfig:
             raise AgentConfigError(
                 "categorical_output must be 'sqrt_prob', 'log_prob' or 'prob', "
                 f"got {self.categorical_output!r}"
+            )
+        if self.graph_score not in ("jacobian", "probe"):
+            raise AgentConfigError(f"graph_score must be 'jacobian' or 'probe', got {self.graph_score!r}")
+        if self.graph_probes < 1 or self.graph_top_classes < 0:
+            raise AgentConfigError(
+                f"graph_probes must be >= 1 and graph_top_classes >= 0 (0 = all classes), got "
+                f"{self.graph_probes}, {self.graph_top_classes}"
             )
         if self.reduce not in ("max", "norm"):
             raise AgentConfigError(f"reduce must be 'max' or 'norm', got {self.reduce!r}")

@@ -23,6 +23,7 @@ import torch
 from elden_kitchen.agent.baselines import PCMI
 from elden_kitchen.agent.config import DynamicsConfig
 from elden_kitchen.agent.data import TransitionDataset
+from elden_kitchen.agent.graph import dependency_scores
 from elden_kitchen.agent.method import Elden
 from elden_kitchen.agent.spec import FactorView, SpecView, VariableView
 from elden_kitchen.agent.synthetic import random_transitions, synthetic_spec
@@ -45,6 +46,17 @@ def kitchen_shaped_spec() -> SpecView:
         action_n=9,
         action_size=0,
     )
+
+
+def _score_config(name: str) -> dict[str, object]:
+    """'jacobian', 'jacobian:top2', 'probe:2', 'probe:1:top2' -> DynamicsConfig changes."""
+    parts = name.split(":")
+    top = int(parts.pop()[3:]) if parts[-1].startswith("top") else 0
+    if parts[0] == "jacobian" and len(parts) == 1:
+        return {"graph_score": "jacobian", "graph_top_classes": top}
+    if parts[0] == "probe" and len(parts) == 2:
+        return {"graph_score": "probe", "graph_probes": int(parts[1]), "graph_top_classes": top}
+    raise SystemExit(f"--scores: {name!r} is not jacobian[:topK] or probe:P[:topK]")
 
 
 def _median_seconds(fn, repeats: int) -> float:
@@ -81,6 +93,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--train-steps", type=int, default=20)
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--device", default="cpu")
+    p.add_argument("--width", type=int, default=0, help="layer width instead of the preset's (0 = preset)")
+    p.add_argument(
+        "--scores",
+        nargs="+",
+        default=["jacobian", "jacobian:top2", "probe:1", "probe:1:top2", "probe:2:top2"],
+        help="ELDEN graph scores to time: jacobian[:topK] or probe:P[:topK]",
+    )
     a = p.parse_args(argv)
     torch.set_num_threads(a.threads)
 
@@ -96,6 +115,9 @@ def main(argv: list[str] | None = None) -> int:
     else:
         spec, name = kitchen_shaped_spec(), "kitchen-shaped spec"
     cfg = (DynamicsConfig.grid() if a.preset == "grid" else DynamicsConfig()).replace(device=a.device)
+    if a.width:
+        w = a.width
+        cfg = cfg.replace(encoder_mlp=(w, w), attn_dim=w // 4, attn_out=w, post_attn_mlp=(w, w))
     obs, act, nxt = random_transitions(spec, max(a.batch, 256), noise=0.05)
     elden = Elden(spec, cfg, seed=0)
     pcmi = PCMI(spec, cfg, seed=0)
@@ -108,10 +130,21 @@ def main(argv: list[str] | None = None) -> int:
         if a.device.startswith("cuda"):
             torch.cuda.synchronize()
 
-    t_elden, t_pcmi = _interleaved_median_seconds(
-        [lambda: (elden.member_scores(o, ac), sync()), lambda: (pcmi.member_scores(o, ac, nx), sync())],
+    variants = {name: _score_config(name) for name in a.scores}
+
+    def elden_fn(kw: dict[str, object]):
+        def run() -> None:
+            elden.model.config = cfg.replace(**kw)
+            dependency_scores(elden.model, o, ac)
+            sync()
+
+        return run
+
+    *t_variants, t_pcmi = _interleaved_median_seconds(
+        [*(elden_fn(kw) for kw in variants.values()), lambda: (pcmi.member_scores(o, ac, nx), sync())],
         a.repeats,
     )
+    elden.model.config = cfg
 
     n = spec.n_factors
     ds = TransitionDataset.from_arrays(
@@ -143,10 +176,14 @@ def main(argv: list[str] | None = None) -> int:
         f"torch threads {a.threads}"
     )
     print(
-        f"graph batch {a.batch}: ELDEN {t_elden * 1e3:.1f} ms ({a.batch / t_elden:,.0f} graphs/s), "
-        f"pCMI {t_pcmi * 1e3:.1f} ms ({a.batch / t_pcmi:,.0f} graphs/s, {n + 2} forward passes)"
+        f"graph batch {a.batch}: pCMI {t_pcmi * 1e3:.1f} ms ({a.batch / t_pcmi:,.0f} graphs/s, "
+        f"{n + 2} forward passes); output slots of the largest child: {elden.model.layout.o_max}"
     )
-    print(f"graph cost ratio pCMI / ELDEN: {t_pcmi / t_elden:.2f}")
+    for name, t in zip(variants, t_variants):
+        print(
+            f"  ELDEN {name:<14} {t * 1e3:8.1f} ms ({a.batch / t:8,.0f} graphs/s)   "
+            f"graph cost ratio pCMI / ELDEN: {t_pcmi / t:.2f}"
+        )
     for label, r in rates.items():
         print(f"training ({label}): {r:.1f} steps/s = {r * e * b:,.0f} samples/s (E={e} x batch {b})")
     return 0

@@ -118,3 +118,67 @@ def test_scores_ignore_the_next_state():
     b = dependency_scores(m, obs.copy(), act.copy())
     assert torch.equal(a, b)
     assert np.isfinite(a.numpy()).all()
+
+
+def test_top_classes_keep_every_continuous_slot_and_the_likeliest_classes():
+    from elden_kitchen.agent.graph import selected_outputs
+
+    spec = mixed_spec()  # b: 1 continuous + 3 classes; c: 2 classes
+    m = _model(spec)
+    obs, act, _ = random_batch(spec, 5, seed=3)
+    raw = m(m.encode(obs, act)).raw  # (E, B, N, Omax)
+    full = selected_outputs(m, raw, 0)
+    assert torch.equal(full, m.net.out_mask.bool().expand(raw.shape))
+    top1 = selected_outputs(m, raw, 1)
+    # Child b: its continuous slot 0, and only the most likely of the 3 classes at slots 1..3.
+    assert top1[..., 1, 0].all()
+    assert torch.equal(top1[..., 1, 1:4].float().argmax(-1), raw[..., 1, 1:4].argmax(-1))
+    assert (top1[..., 1, 1:4].sum(-1) == 1).all()
+    assert torch.equal(selected_outputs(m, raw, 2)[..., 2, :2], full[..., 2, :2])  # 2 of 2 classes
+
+
+def test_top_class_jacobian_is_the_full_jacobian_on_the_selected_slots():
+    from elden_kitchen.agent.graph import selected_outputs
+
+    spec = mixed_spec()
+    m = _model(spec)
+    obs, act, _ = random_batch(spec, 4, seed=6)
+    x = m.encode(obs, act)
+    full = input_jacobian(m, x)  # (Omax, E, B, N, T, D)
+    sel = selected_outputs(m, m(x).raw, 1)  # (E, B, N, Omax)
+    s_top = reduce_jacobian(m, input_jacobian(m, x, "jacobian", top=1), x, "max")
+    masked = full * sel.permute(3, 0, 1, 2)[..., None, None]
+    assert torch.allclose(s_top, reduce_jacobian(m, masked, x, "max"), atol=1e-12)
+    assert (s_top <= reduce_jacobian(m, full, x, "max") + 1e-12).all()
+
+
+def test_probe_score_estimates_the_column_norm_without_bias():
+    """Over many Rademacher probes the probe score's square converges to the exact squared l2
+    norm over outputs (max over the parent's slots of it, for reduce='max')."""
+    spec = mixed_spec(0, 3)
+    m = _model(spec)
+    obs, act, _ = random_batch(spec, 3, seed=7)
+    x = m.encode(obs, act)
+    full = input_jacobian(m, x)
+    exact = reduce_jacobian(m, full, x, "norm")  # Frobenius norm of each block
+    gen = torch.Generator().manual_seed(0)
+    probe = reduce_jacobian(m, input_jacobian(m, x, "probe", probes=4000, gen=gen), x, "norm", probe=True)
+    assert torch.allclose(probe.square(), exact.square(), rtol=0.1, atol=1e-6)
+    one = reduce_jacobian(m, input_jacobian(m, x, "probe", probes=1, gen=gen), x, "norm", probe=True)
+    assert not torch.allclose(one, exact, rtol=1e-3)  # one probe is an estimate, not the norm
+
+
+def test_probe_scores_are_deterministic_and_see_what_the_network_sees():
+    spec = mixed_spec()
+    m = _model(spec)
+    m.config = m.config.replace(graph_score="probe", graph_probes=2, graph_top_classes=2)
+    with torch.no_grad():
+        m.net.encoder.weights[-1][:, 0, 2] = 0.0
+        m.net.encoder.biases[-1][:, 0, 2] = 0.0
+    obs, act, _ = random_batch(spec, 8, seed=4)
+    a = dependency_scores(m, obs, act)
+    assert torch.equal(a, dependency_scores(m, obs, act))
+    assert (a[:, :, 0, 2] == 0).all()
+    assert (a[:, :, 0, [1, 3]] > 0).all()
+    exact = dependency_scores(m, obs, act, score="jacobian")
+    assert not torch.equal(a, exact)
