@@ -18,7 +18,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -28,6 +28,7 @@ from .baselines import METHODS, Attn, make_method
 from .config import BaselineConfig, DynamicsConfig
 from .data import TransitionDataset
 from .errors import AgentConfigError, require
+from .graph import score_variant
 from .method import DetectionMethod, Elden
 from .metrics import DetectionMetrics, edge_mask, evaluate_detection, roc_curve
 
@@ -47,6 +48,8 @@ class DetectionConfig:
     seed: seeds the split and every method's initialization and batches
     split: train/validation/test fractions of the episodes
     max_eval: cap on transitions scored per validation/test split (their first ones)
+    elden_scores: further graph scores of ELDEN's trained model to report beside its own, each a
+        row `elden:<score>` (`graph.score_variant` names, e.g. `jacobian`, `probe:1:top2`)
     """
 
     methods: tuple[str, ...] = METHOD_NAMES
@@ -55,8 +58,16 @@ class DetectionConfig:
     seed: int = 0
     split: tuple[float, float, float] = (0.8, 0.1, 0.1)
     max_eval: int = 5_000
+    elden_scores: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        for v in self.elden_scores:
+            try:
+                score_variant(v)
+            except ValueError as e:
+                raise AgentConfigError(str(e)) from None
+        if self.elden_scores and "elden" not in self.methods:
+            raise AgentConfigError("elden_scores score ELDEN's model: add 'elden' to the methods")
         bad = [m for m in self.methods if m not in METHODS]
         if bad or not self.methods:
             raise AgentConfigError(
@@ -135,6 +146,12 @@ def run_detection(
             )
     results: dict[str, MethodResult] = {}
     trained: dict[str, DetectionMethod] = {}
+    report = [
+        r
+        for m in cfg.methods
+        for r in ([m, *(f"elden:{v}" for v in cfg.elden_scores)] if m == "elden" else [m])
+    ]
+    order = sorted(report, key=lambda m: m == "attn")  # Attn after ELDEN, to share its model
 
     def result_so_far() -> DetectionResult:
         return DetectionResult(
@@ -142,16 +159,18 @@ def run_detection(
             data.spec.names,
             {"train": len(train), "val": len(val), "test": len(test)},
             cfg,
-            {k: results[k] for k in cfg.methods if k in results},
+            {k: results[k] for k in report if k in results},
             trained,
         )
 
-    order = sorted(cfg.methods, key=lambda m: m == "attn")  # Attn after ELDEN, to share its model
     for name in order:
         torch.manual_seed(cfg.seed)
         shared = None
         if name == "attn" and isinstance(trained.get("elden"), Elden):
             method: DetectionMethod = Attn.sharing(trained["elden"])  # type: ignore[arg-type]
+            shared = "elden"
+        elif name.startswith("elden:"):
+            method = cast(Elden, trained["elden"]).with_score(name.split(":", 1)[1])
             shared = "elden"
         else:
             method = make_method(name, data.spec_dict, cfg.dynamics, cfg.baseline, cfg.seed)

@@ -147,6 +147,23 @@ def reduce_jacobian(
     return out.permute(1, 0, 2, 3)  # (B, E, N, T)
 
 
+def score_variant(name: str) -> dict[str, Any]:
+    """A graph score by name -> the `DynamicsConfig` fields it sets: `jacobian`, `jacobian:top2`
+    (only the 2 likeliest classes of each categorical output), `probe:P`, `probe:P:top2`."""
+    parts = name.split(":")
+    top = 0
+    if len(parts) > 1 and parts[-1].startswith("top") and parts[-1][3:].isdigit():
+        top = int(parts.pop()[3:])
+    if parts == ["jacobian"]:
+        return {"graph_score": "jacobian", "graph_top_classes": top}
+    if len(parts) == 2 and parts[0] == "probe" and parts[1].isdigit() and int(parts[1]) >= 1:
+        return {"graph_score": "probe", "graph_probes": int(parts[1]), "graph_top_classes": top}
+    raise ValueError(
+        f"unknown graph score {name!r}; use jacobian, jacobian:topK, probe:P or probe:P:topK "
+        "(e.g. probe:1:top2)"
+    )
+
+
 def dependency_scores(
     model: EnsembleDynamics,
     obs: Any,
@@ -154,18 +171,23 @@ def dependency_scores(
     reduce: str | None = None,
     chunk: int = 64,
     score: str | None = None,
+    top: int | None = None,
+    probes: int | None = None,
 ) -> Tensor:
     """Each member's dependency scores (B, E, N, N+1) for raw flat states (B, D) and actions.
 
     `score` (default `config.graph_score`): `jacobian`, the exact |d prediction / d input| over
     the selected outputs (one backward per output slot), or `probe`, its `config.graph_probes`
     random-projection estimate (one backward per probe; the probes come from a generator seeded
-    with the model's seed for every call, so equal inputs give equal scores). `config.graph_top_classes`
-    selects the outputs (see `selected_outputs`). `chunk` bounds memory: the batched backward holds
+    with the model's seed for every call, so equal inputs give equal scores). `top` (default
+    `config.graph_top_classes`) selects the outputs (see `selected_outputs`); `probes` defaults to
+    `config.graph_probes`. `chunk` bounds memory: the batched backward holds
     K copies of the activations."""
     cfg = model.config
     reduce = reduce or cfg.reduce
     score = score or cfg.graph_score
+    top = cfg.graph_top_classes if top is None else top
+    probes = cfg.graph_probes if probes is None else probes
     if score not in ("jacobian", "probe"):
         raise ValueError(f"score must be 'jacobian' or 'probe', got {score!r}")
     gen = torch.Generator().manual_seed(model.seed) if score == "probe" else None
@@ -173,7 +195,7 @@ def dependency_scores(
     out = []
     for s in range(0, len(x_all), chunk):
         x = x_all[s : s + chunk]
-        jac = input_jacobian(model, x, score, cfg.graph_top_classes, cfg.graph_probes, gen)
+        jac = input_jacobian(model, x, score, top, probes, gen)
         out.append(reduce_jacobian(model, jac, x, reduce, probe=score == "probe").detach())
     return torch.cat(out)
 

@@ -22,7 +22,7 @@ from torch import Tensor, nn
 from .config import BaselineConfig, DynamicsConfig
 from .data import TransitionDataset
 from .errors import AgentConfigError
-from .graph import dependency_scores
+from .graph import dependency_scores, score_variant
 from .model import EnsembleDynamics, Targets
 from .spec import FactorSpecLike, SpecView
 from .training import EncodedData, StepContext, Trainer, TrainLog, jacobian_penalty, mixup
@@ -132,3 +132,26 @@ class Elden(DetectionMethod):
 
     def member_scores(self, obs: Any, action: Any, next_obs: Any = None) -> Tensor:
         return dependency_scores(self.model, obs, action)
+
+    def with_score(self, variant: str) -> EldenScore:
+        """This trained model scored with another graph score (`graph.score_variant`: e.g.
+        `jacobian`, `probe:1:top2`), sharing the weights: compare scores at no training cost."""
+        return EldenScore(self, variant)
+
+
+class EldenScore(Elden):
+    """An ELDEN model (shared, already trained) scored with a given graph score variant."""
+
+    def __init__(self, elden: Elden, variant: str):
+        self.variant_config = score_variant(variant)  # raises on an unknown name, before any work
+        super().__init__(elden.spec, elden.config.replace(**self.variant_config), elden.baseline, elden.seed)
+        self.model = elden.model
+        self.log = elden.log
+        self.name = f"elden:{variant}"  # type: ignore[misc]
+
+    def member_scores(self, obs: Any, action: Any, next_obs: Any = None) -> Tensor:
+        v = self.variant_config
+        return dependency_scores(
+            self.model, obs, action, score=v["graph_score"], top=v["graph_top_classes"],
+            probes=v.get("graph_probes", 1),
+        )  # fmt: skip

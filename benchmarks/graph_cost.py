@@ -23,7 +23,7 @@ import torch
 from elden_kitchen.agent.baselines import PCMI
 from elden_kitchen.agent.config import DynamicsConfig
 from elden_kitchen.agent.data import TransitionDataset
-from elden_kitchen.agent.graph import dependency_scores
+from elden_kitchen.agent.graph import dependency_scores, score_variant
 from elden_kitchen.agent.method import Elden
 from elden_kitchen.agent.spec import FactorView, SpecView, VariableView
 from elden_kitchen.agent.synthetic import random_transitions, synthetic_spec
@@ -46,17 +46,6 @@ def kitchen_shaped_spec() -> SpecView:
         action_n=9,
         action_size=0,
     )
-
-
-def _score_config(name: str) -> dict[str, object]:
-    """'jacobian', 'jacobian:top2', 'probe:2', 'probe:1:top2' -> DynamicsConfig changes."""
-    parts = name.split(":")
-    top = int(parts.pop()[3:]) if parts[-1].startswith("top") else 0
-    if parts[0] == "jacobian" and len(parts) == 1:
-        return {"graph_score": "jacobian", "graph_top_classes": top}
-    if parts[0] == "probe" and len(parts) == 2:
-        return {"graph_score": "probe", "graph_probes": int(parts[1]), "graph_top_classes": top}
-    raise SystemExit(f"--scores: {name!r} is not jacobian[:topK] or probe:P[:topK]")
 
 
 def _median_seconds(fn, repeats: int) -> float:
@@ -130,12 +119,14 @@ def main(argv: list[str] | None = None) -> int:
         if a.device.startswith("cuda"):
             torch.cuda.synchronize()
 
-    variants = {name: _score_config(name) for name in a.scores}
+    variants = {name: score_variant(name) for name in a.scores}
 
     def elden_fn(kw: dict[str, object]):
         def run() -> None:
-            elden.model.config = cfg.replace(**kw)
-            dependency_scores(elden.model, o, ac)
+            dependency_scores(
+                elden.model, o, ac, score=kw["graph_score"], top=kw["graph_top_classes"],
+                probes=kw.get("graph_probes", 1),
+            )  # fmt: skip
             sync()
 
         return run
@@ -144,7 +135,6 @@ def main(argv: list[str] | None = None) -> int:
         [*(elden_fn(kw) for kw in variants.values()), lambda: (pcmi.member_scores(o, ac, nx), sync())],
         a.repeats,
     )
-    elden.model.config = cfg
 
     n = spec.n_factors
     ds = TransitionDataset.from_arrays(

@@ -190,3 +190,23 @@ def test_a_run_stopped_in_a_later_method_keeps_the_finished_methods_reports(tmp_
     assert list(report["methods"]) == ["elden"]
     assert "| elden |" in (tmp_path / "detection.md").read_text()
     assert (tmp_path / "roc.png").is_file() and (tmp_path / "elden.pt").is_file()
+
+
+def test_elden_scores_add_rows_scored_on_elden_s_own_model():
+    data = make_synthetic_dataset(400, seed=0)
+    dyn = DynamicsConfig(
+        ensemble_size=2, encoder_mlp=(8, 8), attn_heads=2, attn_dim=4, attn_out=8, post_attn_mlp=(8, 8),
+        n_batches=3,
+    )  # fmt: skip
+    res = run_detection(
+        data, DetectionConfig(methods=("elden", "pcmi"), dynamics=dyn, elden_scores=("probe:1", "jacobian")),
+        progress=False,
+    )  # fmt: skip
+    assert list(res.methods) == ["elden", "elden:probe:1", "elden:jacobian", "pcmi"]
+    assert res.methods["elden:probe:1"].shared_with == "elden"
+    assert res.methods["elden:jacobian"].metrics.roc_auc == res.methods["elden"].metrics.roc_auc
+    assert res.methods["elden:probe:1"].metrics.roc_auc != res.methods["elden"].metrics.roc_auc
+    with pytest.raises(AgentConfigError, match="unknown graph score 'probe:x'.*probe:P"):
+        DetectionConfig(methods=("elden",), elden_scores=("probe:x",))
+    with pytest.raises(AgentConfigError, match="add 'elden' to the methods"):
+        DetectionConfig(methods=("pcmi",), elden_scores=("probe:1",))

@@ -69,6 +69,16 @@ class Config:
         default=1,
         metadata={"help": "torch CPU threads; 1 is fastest for these small matrices on a busy machine"},
     )
+    elden_scores: tuple[str, ...] = field(
+        default=(),
+        metadata={
+            "help": "further graph scores of ELDEN's trained model, reported as rows elden:<score> "
+            "(jacobian, jacobian:top2, probe:1, probe:1:top2, ...)"
+        },
+    )
+    width: int | None = field(
+        default=None, metadata={"help": "layer width of every MLP and attention (default: the preset's)"}
+    )
     progress: bool = field(default=True, metadata={"help": "progress bars"})
 
     def __post_init__(self) -> None:
@@ -88,6 +98,8 @@ class Config:
                 f"--labels applies to {', '.join(_LABELLED_ENVS)}; {self.env!r} has one kind of label: "
                 "leave --labels out"
             )
+        if self.width is not None and (self.width < 4 or self.width % 4):
+            raise ConfigError(f"--width must be a multiple of 4 (4 attention heads), got {self.width}")
         if self.threads < 1:
             raise ConfigError(f"--threads must be >= 1, got {self.threads}")
         if not 0.0 <= self.random_fraction <= 1.0:
@@ -122,6 +134,9 @@ def run(config: Config) -> int:
             changes["epsilon"] = config.epsilon
         if config.ensemble is not None:
             changes["ensemble_size"] = config.ensemble
+        if config.width is not None:
+            w = config.width
+            changes.update(encoder_mlp=(w, w), attn_dim=max(w // 4, 1), attn_out=w, post_attn_mlp=(w, w))
         dyn = preset.replace(**changes)
         if config.data is not None:
             data = TransitionDataset.load(config.data)
@@ -139,7 +154,10 @@ def run(config: Config) -> int:
                 env_kwargs={"labels": config.labels or "counterfactual"} if env in _LABELLED_ENVS else None,
             )
             data.save(out / "dataset.npz")
-        det = DetectionConfig(methods=tuple(config.methods), dynamics=dyn, seed=config.seed)
+        det = DetectionConfig(
+            methods=tuple(config.methods), dynamics=dyn, seed=config.seed,
+            elden_scores=tuple(config.elden_scores),
+        )  # fmt: skip
         result = run_detection(data, det, out_dir=out, progress=config.progress)
     except AgentError as e:
         raise ConfigError(str(e)) from e
