@@ -33,6 +33,23 @@ def config_from_dict(cls: type[C], d: dict[str, Any], tuple_fields: tuple[str, .
     return cls(**kw)
 
 
+def score_variant(name: str) -> dict[str, Any]:
+    """A graph score by name -> the `DynamicsConfig` fields it sets: `jacobian`, `jacobian:top2`
+    (only the 2 likeliest classes of each categorical output), `probe:P`, `probe:P:top2`."""
+    parts = name.split(":")
+    top = 0
+    if len(parts) > 1 and parts[-1].startswith("top") and parts[-1][3:].isdigit():
+        top = int(parts.pop()[3:])
+    if parts == ["jacobian"]:
+        return {"graph_score": "jacobian", "graph_top_classes": top}
+    if len(parts) == 2 and parts[0] == "probe" and parts[1].isdigit() and int(parts[1]) >= 1:
+        return {"graph_score": "probe", "graph_probes": int(parts[1]), "graph_top_classes": top}
+    raise ValueError(
+        f"unknown graph score {name!r}; use jacobian, jacobian:topK, probe:P or probe:P:topK "
+        "(e.g. probe:1:top2)"
+    )
+
+
 @dataclass(frozen=True)
 class LinearSchedule:
     """A value that is `start_value` until step `start`, then moves linearly to `end_value` at step

@@ -36,7 +36,13 @@ from typing import Any
 import torch
 from torch import Tensor
 
+from .config import score_variant
 from .model import EnsembleDynamics
+
+__all__ = [
+    "dependency_graph", "dependency_scores", "graph_disagreement", "input_jacobian", "output_cotangents",
+    "reduce_jacobian", "score_variant", "selected_outputs",
+]  # fmt: skip
 
 
 def selected_outputs(model: EnsembleDynamics, raw: Tensor, top: int = 0) -> Tensor:
@@ -145,23 +151,6 @@ def reduce_jacobian(
     else:
         raise ValueError(f"reduce must be 'max' or 'norm', got {reduce!r}")
     return out.permute(1, 0, 2, 3)  # (B, E, N, T)
-
-
-def score_variant(name: str) -> dict[str, Any]:
-    """A graph score by name -> the `DynamicsConfig` fields it sets: `jacobian`, `jacobian:top2`
-    (only the 2 likeliest classes of each categorical output), `probe:P`, `probe:P:top2`."""
-    parts = name.split(":")
-    top = 0
-    if len(parts) > 1 and parts[-1].startswith("top") and parts[-1][3:].isdigit():
-        top = int(parts.pop()[3:])
-    if parts == ["jacobian"]:
-        return {"graph_score": "jacobian", "graph_top_classes": top}
-    if len(parts) == 2 and parts[0] == "probe" and parts[1].isdigit() and int(parts[1]) >= 1:
-        return {"graph_score": "probe", "graph_probes": int(parts[1]), "graph_top_classes": top}
-    raise ValueError(
-        f"unknown graph score {name!r}; use jacobian, jacobian:topK, probe:P or probe:P:topK "
-        "(e.g. probe:1:top2)"
-    )
 
 
 def dependency_scores(

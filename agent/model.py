@@ -30,7 +30,7 @@ import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 import torch
@@ -191,6 +191,23 @@ class ChannelMLP(nn.Module):
         else:
             self.in_mask = None
 
+    def forward_cm(self, x: Tensor) -> Tensor:
+        """The same MLP on channel-major activations: per-token weights take (E, N, T, B, F), the
+        others (E, N, ..., F) with any middle dims; one fused bias-add matmul per layer, no copies."""
+        last = len(self.weights) - 1
+        for k, (w, b) in enumerate(zip(self.weights, self.biases)):
+            if k == 0 and self.in_mask is not None:
+                w = w * self.in_mask
+            lead = w.shape[:-2]
+            g = math.prod(lead)
+            shape = x.shape
+            x = torch.baddbmm(
+                b.reshape(g, 1, -1), x.reshape(g, -1, shape[-1]), w.reshape(g, *w.shape[-2:])
+            ).view(*shape[:-1], w.shape[-1])
+            if k < last or self.last_relu:
+                x = torch.relu(x)
+        return x
+
     def forward(self, x: Tensor) -> Tensor:  # (E, B, N, T, F) -> (E, B, N, T, F')
         last = len(self.weights) - 1
         for k, (w, b) in enumerate(zip(self.weights, self.biases)):
@@ -243,12 +260,55 @@ class ChannelAttention(nn.Module):
         logits = torch.einsum("ebnqhd,ebnthd->ebnhqt", q, k) / math.sqrt(self.dk)
         if bias is not None:
             logits = logits + bias.unsqueeze(-3)
-        w = torch.softmax(logits, dim=-1)
+        w = _softmax(logits)
         o = torch.einsum("ebnhqt,ebnthd->ebnqhd", w, v).flatten(-2)
         out = torch.einsum("ebnqk,enkf->ebnqf", o, self.wo)
         if self.bo is not None:
             out = out + self.bo[:, None, :, None]
         return out, w
+
+    def forward_cm(self, q_in: Tensor, kv_in: Tensor, bias: Tensor | None = None) -> tuple[Tensor, Tensor]:
+        """`forward` on channel-major activations: q_in (E, N, Q, B, F), kv_in (E, N, T, B, F), bias
+        (E, N, B, Q, T) -> output (E, N, Q, B, F_out), weights (E, N, B, heads, Q, T)."""
+        e, n, nq, b, _ = q_in.shape
+        t = kv_in.shape[2]
+        hk = self.heads * self.dk
+        g = e * n
+
+        def proj(x: Tensor, w: Tensor, bb: Tensor | None) -> Tensor:  # -> (E, N, B, heads, L, dk)
+            x2 = x.reshape(g, -1, x.shape[-1])
+            y = torch.bmm(x2, w.reshape(g, -1, hk)) if bb is None else torch.baddbmm(
+                bb.reshape(g, 1, hk), x2, w.reshape(g, -1, hk)
+            )  # fmt: skip
+            return y.view(e, n, x.shape[2], b, self.heads, self.dk).permute(0, 1, 3, 4, 2, 5)
+
+        if q_in is kv_in and self.bq is None:  # self-attention: one matmul for q, k and v
+            qkv = torch.bmm(
+                kv_in.reshape(g, -1, kv_in.shape[-1]),
+                torch.cat([self.wq, self.wk, self.wv], dim=-1).reshape(g, -1, 3 * hk),
+            ).view(e, n, t, b, 3, self.heads, self.dk)
+            q, k, v = qkv.permute(4, 0, 1, 3, 5, 2, 6).unbind(0)
+        else:
+            q, k, v = (
+                proj(q_in, self.wq, self.bq),
+                proj(kv_in, self.wk, self.bk),
+                proj(kv_in, self.wv, self.bv),
+            )
+        logits = torch.matmul(q, k.transpose(-1, -2)) * (1.0 / math.sqrt(self.dk))  # (E, N, B, h, Q, T)
+        if bias is not None:
+            logits = logits + bias.unsqueeze(-3)
+        w = _softmax(logits)
+        o = torch.matmul(w, v).permute(0, 1, 4, 2, 3, 5).reshape(g, nq * b, hk)  # (E N, Q B, h dk)
+        wo = self.wo.reshape(g, hk, -1)
+        out = torch.bmm(o, wo) if self.bo is None else torch.baddbmm(self.bo.reshape(g, 1, -1), o, wo)
+        return out.view(e, n, nq, b, -1), w
+
+
+def _softmax(x: Tensor) -> Tensor:
+    """Softmax over the last dim, written out: over the few tokens here (N+1 <= ~10) it is several
+    times faster on CPU than torch.softmax, whose per-row kernel overhead dominates."""
+    z = (x - x.amax(-1, keepdim=True).detach()).exp()
+    return z / z.sum(-1, keepdim=True)
 
 
 class EnsembleNet(nn.Module):
@@ -318,7 +378,49 @@ class EnsembleNet(nn.Module):
         return NetOutput(raw * self.out_mask, weights, wr if need_weights else None)
 
     def forward(self, x: Tensor, **kw: Any) -> NetOutput:
-        return self.head(self.features(x), **kw)
+        """x (E, B, N, T, Dmax) per channel, or (E, B, T, Dmax) shared by every channel."""
+        return self._head_cm(self._features_cm(x), **kw)
+
+    # Channel-major internals: activations (E, N, T, B, F), so every per-channel matmul is one
+    # batched matmul over E x N (x T for the encoders) of contiguous blocks, with the bias fused.
+    def _features_cm(self, x: Tensor) -> Tensor:
+        e, n = self.w_head.shape[:2]
+        if x.dim() == 4:  # (E, B, T, D): the same input for every channel
+            xc = x.transpose(1, 2).unsqueeze(1).expand(e, n, x.shape[2], x.shape[1], x.shape[3])
+        else:
+            xc = x.permute(0, 2, 3, 1, 4)
+        return self.encoder.forward_cm(xc)
+
+    def _head_cm(
+        self,
+        g: Tensor,
+        feature_scale: Tensor | None = None,
+        bias_self: Tensor | None = None,
+        bias_read: Tensor | None = None,
+        need_weights: bool = False,
+    ) -> NetOutput:
+        if feature_scale is not None:  # (E, B, N, T) -> (E, N, T, B, 1)
+            g = g * feature_scale.permute(0, 2, 3, 1).unsqueeze(-1)
+        b_self = None if bias_self is None else bias_self.transpose(1, 2)  # (E, N, B, T, T)
+        b_read = None if bias_read is None else bias_read.transpose(1, 2)
+        h = g
+        weights = []
+        for attn, mlp in zip(self.self_attn, self.self_mlp):
+            a, w = cast(ChannelAttention, attn).forward_cm(h, h, b_self)
+            h = h + a
+            h = h + cast(ChannelMLP, mlp).forward_cm(h)
+            if need_weights:
+                weights.append(w.transpose(1, 2))  # (E, B, N, heads, T, T)
+        hq = h[:, self.diag, self.diag].unsqueeze(2)  # (E, N, 1, B, F): factor j's own token
+        r, wr = self.readout.forward_cm(hq, h, b_read)
+        z = hq + r
+        z = (z + self.read_mlp.forward_cm(z)).squeeze(2)  # (E, N, B, F)
+        e, n = self.w_head.shape[:2]
+        raw = torch.baddbmm(
+            self.b_head.reshape(e * n, 1, -1), z.reshape(e * n, z.shape[2], -1),
+            self.w_head.reshape(e * n, *self.w_head.shape[2:]),
+        ).view(e, n, z.shape[2], -1).transpose(1, 2)  # fmt: skip
+        return NetOutput(raw * self.out_mask, weights, wr.transpose(1, 2) if need_weights else None)
 
 
 class EnsembleDynamics(nn.Module):
@@ -458,8 +560,8 @@ class EnsembleDynamics(nn.Module):
     # --- outputs --------------------------------------------------------------------------
     def forward(self, x: Tensor, **kw: Any) -> NetOutput:
         """x: token inputs (B, T, D), per member (E, B, T, D), or per channel (E, B, N, T, D)."""
-        if x.dim() != 5:
-            x = self.per_channel(x, self.config.ensemble_size, self.layout.n)
+        if x.dim() == 3:
+            x = x.unsqueeze(0).expand(self.config.ensemble_size, *x.shape)
         return self.net(x, **kw)
 
     def _cat_logits(self, raw: Tensor) -> Tensor:  # (E, B, N, Omax) -> (E, B, G, Cmax)

@@ -30,7 +30,7 @@ def test_every_method_scores_child_by_parent_per_member(name, action):
     assert per.shape == (9, 2, 3, 4)
     s = m.scores(obs, act, nxt, chunk=4)
     assert s.shape == (9, 3, 4) and np.isfinite(s).all()
-    assert np.allclose(s, per.mean(1).double().numpy())
+    assert np.allclose(s, per.mean(1).double().numpy(), atol=1e-6)  # pCMI: float32 NLL differences
     assert np.isfinite(m.threshold)
 
 

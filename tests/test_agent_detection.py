@@ -206,7 +206,7 @@ def test_elden_scores_add_rows_scored_on_elden_s_own_model():
     assert res.methods["elden:probe:1"].shared_with == "elden"
     assert res.methods["elden:jacobian"].metrics.roc_auc == res.methods["elden"].metrics.roc_auc
     assert res.methods["elden:probe:1"].metrics.roc_auc != res.methods["elden"].metrics.roc_auc
-    with pytest.raises(AgentConfigError, match="unknown graph score 'probe:x'.*probe:P"):
+    with pytest.raises(AgentConfigError, match=r"unknown graph score 'probe:x'.*probe:P"):
         DetectionConfig(methods=("elden",), elden_scores=("probe:x",))
     with pytest.raises(AgentConfigError, match="add 'elden' to the methods"):
         DetectionConfig(methods=("pcmi",), elden_scores=("probe:1",))

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from ..config import config_from_dict
+from ..config import config_from_dict, score_variant
 from ..errors import AgentConfigError
 
 Method = Literal["elden", "curiosity", "disagreement", "cai", "none"]
@@ -117,11 +117,23 @@ class TrainConfig:
     epsilon: float = field(
         default=0.05, metadata=_help("threshold on |d prediction / d input| for an edge (elden)")
     )
+    graph_score: str = field(
+        default="jacobian",
+        metadata=_help(
+            "elden's graph score (agent/graph.py): jacobian (exact, one backward per output slot), "
+            "jacobian:top2 (only the 2 likeliest classes of each categorical output), probe:P[:top2] "
+            "(P random projections, one backward each)"
+        ),
+    )
     cai_epsilon: float = field(default=0.1, metadata=_help("pCMI threshold for an edge (cai) [nats]"))
     per_alpha: float = field(default=0.5, metadata=_help("prioritized replay exponent (0: uniform)"))
     replay_capacity: int = field(default=100_000, metadata=_help("dynamics replay size [transitions]"))
 
     def __post_init__(self) -> None:
+        try:
+            score_variant(self.graph_score)
+        except ValueError as e:
+            raise AgentConfigError(f"graph_score: {e}") from None
         if self.method not in METHODS:
             raise AgentConfigError(f"unknown method {self.method!r}; valid methods: {', '.join(METHODS)}")
         if self.policy_obs not in ("onehot", "raw"):

@@ -27,7 +27,7 @@ from ..baselines import PCMI
 from ..config import BaselineConfig, DynamicsConfig
 from ..data import spec_to_dict
 from ..errors import AgentConfigError
-from ..graph import dependency_graph, dependency_scores
+from ..graph import dependency_graph, dependency_scores, score_variant
 from ..method import DetectionMethod, Elden
 from ..model import Targets
 from ..spec import FactorSpecLike, SpecView
@@ -60,6 +60,7 @@ def dynamics_config(spec: SpecView, config: TrainConfig, n_batches: int) -> Dyna
         lam=config.dyn_lam,
         mixup_alpha=config.mixup_alpha if categorical else 0.0,
         epsilon=config.epsilon,
+        **score_variant(config.graph_score),
     )
 
 
