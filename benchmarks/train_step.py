@@ -93,8 +93,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--variants",
         nargs="+",
-        default=["none", "elden:jacobian", "elden:probe:1:top2"],
-        help="none, or elden:<graph score> (agent.graph.score_variant names)",
+        default=[
+            "none",
+            "elden:jacobian",
+            "elden:probe:1:top2",
+            "elden:probe:1:top2+update_every=4+dyn_batch=128",
+        ],
+        help="none, or elden:<graph score> (agent.graph.score_variant names), each optionally with "
+        "+field=value TrainConfig overrides, e.g. elden:probe:1:top2+update_every=4+dyn_batch=128",
     )
     p.add_argument("--rollouts", type=int, default=3, help="timed rollouts per variant")
     p.add_argument("--n-envs", type=int, default=8)
@@ -109,11 +115,15 @@ def main(argv: list[str] | None = None) -> int:
         warmup_steps=a.n_envs * a.n_steps, pretrain_updates=20, steps=10**9, checkpoint_every=10**9,
     )  # fmt: skip
     runs: dict[str, Timed] = {}
-    for v in a.variants:
-        method, _, score = v.partition(":")
-        cfg = base.replace(method=method, out=str(tmp / v.replace(":", "_")))  # type: ignore[arg-type]
+    for i, v in enumerate(a.variants):
+        name, *overrides = v.split("+")
+        method, _, score = name.partition(":")
+        cfg = base.replace(method=method, out=str(tmp / str(i)))  # type: ignore[arg-type]
         if score:
             cfg = cfg.replace(graph_score=score)
+        for kv in overrides:
+            key, _, value = kv.partition("=")
+            cfg = cfg.replace(**{key: type(getattr(cfg, key))(value)})
         runs[v] = Timed(cfg)
         runs[v].learn(2 * base.rollout_size)  # warm-up rollout (model starts at its end) + one more
     times: dict[str, list[dict[str, float]]] = {v: [] for v in runs}

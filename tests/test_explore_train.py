@@ -264,3 +264,14 @@ def test_random_baseline_is_seeded_and_curve_rows_weight_by_episodes():
     ]
     ((first, last, success, stage),) = curve_rows(rows, bins=1)
     assert (first, last) == (0, 20) and success == pytest.approx(3 / 4) and stage == pytest.approx(0.5)
+
+
+def test_update_every_makes_k_times_fewer_dynamics_updates(tmp_path):
+    """2 envs: the model starts at vector step 16 (32 transitions) and trains from that step on, 49
+    vector steps of 64: 4 pretraining updates + 49 at update_every 1, + 12 at update_every 4."""
+    counts = {}
+    for k in (1, 4):
+        out = tmp_path / f"every{k}"
+        assert train(out, "--update-every", str(k), "--graph-score", "probe:1:top2") == 0
+        counts[k] = read_csv(out / "progress.csv")[-1]["dyn_updates"]
+    assert counts == {1: 4 + 49, 4: 4 + 12}

@@ -2,7 +2,7 @@
 
 Per env step (`_on_step`, after the wrapper has scored the transition with the current model): the
 step's transitions (s, a, true s') go into the replay, and with `train_at="step"` the model makes
-`updates_per_step` updates, so the next step's reward comes from the updated model, as in the
+`updates_per_step` updates (every `update_every` steps), so the next step's reward comes from the updated model, as in the
 original's interleaved loop. With `train_at="rollout"` the same number of updates runs in one block at
 `_on_rollout_end`, which SB3 calls after the advantages are computed, so it can train the model but
 never change this rollout's rewards. Both make the same updates on the same schedule of data;
@@ -81,6 +81,7 @@ class DynamicsCallback(BaseCallback):
         self.wall_s = 0.0
         self.last_row: dict[str, Any] = {}
         self._pending = 0
+        self._since_update = 0  # started vector steps since the last update (config.update_every)
         self._ppo: dict[str, float] = {}
         self._t_rollout = time.perf_counter()
         self._t_wall = time.perf_counter()
@@ -112,6 +113,9 @@ class DynamicsCallback(BaseCallback):
                 truth = None if any(d is None for d in deps) else np.stack([np.asarray(d) for d in deps])
                 self._probe.append((np.array(obs), np.array(action), truth))
             if self.learner.started:
+                self._since_update += 1
+            if self.learner.started and self._since_update >= self.config.update_every:
+                self._since_update = 0
                 if self.config.train_at == "step":
                     self.learner.update(self.config.updates_per_step)
                 else:
@@ -197,9 +201,11 @@ class DynamicsCallback(BaseCallback):
             "episodes": self.episodes,
             "wall_s": self.wall_s,
             "pending": self._pending,
+            "since_update": self._since_update,
             "last_row": self.last_row,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.episodes, self.wall_s = int(state["episodes"]), float(state["wall_s"])
         self._pending, self.last_row = int(state["pending"]), dict(state["last_row"])
+        self._since_update = int(state.get("since_update", 0))  # absent before update_every existed

@@ -98,6 +98,13 @@ class TrainConfig:
     updates_per_step: int = field(
         default=1, metadata=_help("dynamics updates per vectorized env step (Table 4: 1)")
     )
+    update_every: int = field(
+        default=1,
+        metadata=_help(
+            "vectorized env steps between dynamics updates: with dyn_batch x k, k times fewer and larger "
+            "updates on the same number of samples"
+        ),
+    )
     train_at: Literal["step", "rollout"] = field(
         default="step",
         metadata=_help("when the dynamics updates run: after every env step, or all at each rollout's end"),
@@ -141,7 +148,7 @@ class TrainConfig:
         if self.train_at not in ("step", "rollout"):
             raise AgentConfigError(f"train_at must be 'step' or 'rollout', got {self.train_at!r}")
         for name in ("steps", "checkpoint_every", "n_envs", "n_steps", "batch_size", "n_epochs",
-                     "updates_per_step", "dyn_batch", "ensemble", "dyn_width", "replay_capacity"):  # fmt: skip
+                     "updates_per_step", "update_every", "dyn_batch", "ensemble", "dyn_width", "replay_capacity"):  # fmt: skip
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise AgentConfigError(f"{name} must be an integer >= 1, got {v!r}")

@@ -66,7 +66,7 @@ def dynamics_config(spec: SpecView, config: TrainConfig, n_batches: int) -> Dyna
 
 def expected_updates(config: TrainConfig) -> int:
     """Dynamics updates a run of `config.total_steps` makes (sets the penalty's annealing window)."""
-    online = max(0, config.total_steps - config.warmup_steps) // config.n_envs
+    online = max(0, config.total_steps - config.warmup_steps) // config.n_envs // config.update_every
     return config.pretrain_updates + online * config.updates_per_step
 
 
