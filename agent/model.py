@@ -552,7 +552,10 @@ class EnsembleDynamics(nn.Module):
 
     @staticmethod
     def per_channel(x: Tensor, e: int, n: int) -> Tensor:
-        """Token inputs (B, T, D) or per-member (E, B, T, D) -> per-channel copies (E, B, N, T, D)."""
+        """Token inputs (B, T, D) or per-member (E, B, T, D) -> per-channel copies (E, B, N, T, D);
+        per-channel inputs (E, B, N, T, D) (each channel its own batch) pass through."""
+        if x.dim() == 5:
+            return x
         if x.dim() == 3:
             x = x.unsqueeze(0).expand(e, *x.shape)
         return x.unsqueeze(2).expand(x.shape[0], x.shape[1], n, *x.shape[2:])

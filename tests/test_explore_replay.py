@@ -1,4 +1,5 @@
-"""Prioritized replay: the sum-tree samples proportionally to priority^alpha; new data enters at max."""
+"""Prioritized replay: one sum-tree per (member, factor) samples proportionally to priority^alpha;
+new data enters at the maximum; a rare event in one factor is replayed for that factor."""
 
 import numpy as np
 import pytest
@@ -25,54 +26,77 @@ def test_sum_tree_never_samples_a_zero_priority_slot():
     assert np.mean(draws == 4) == pytest.approx(2 / 3, abs=0.01)
 
 
-def test_replay_samples_proportionally_to_priority_to_the_alpha():
+def test_replay_samples_proportionally_to_relative_loss_to_the_alpha():
     alpha = 0.5
     rb = PrioritizedReplay(
         obs_dim=2, action_shape=(), action_dtype=np.int64, capacity=4, n_members=2, alpha=alpha
     )
     rb.add(np.zeros((4, 2)), np.zeros(4, np.int64), np.zeros((4, 2)))
-    raw = np.array([0.1, 0.2, 0.4, 0.8])  # 1 - exp(-loss)
-    loss = -np.log1p(-raw)
-    rb.update(np.tile(np.arange(4), (2, 1)), np.tile(loss, (2, 1)))
-    np.testing.assert_allclose(rb.trees[0].get(np.arange(4)), raw**alpha)
+    loss = np.array([0.1, 0.2, 0.4, 3.3])  # raw NLLs: not squashed, so the largest still stands out
+    rb.update(np.tile(np.arange(4), (2, 1, 1)), np.tile(loss, (2, 1, 1)))
+    rel = loss / loss.mean()  # relative to the tree's running mean loss (first batch: its mean)
+    np.testing.assert_allclose(rb.trees[0][0].get(np.arange(4)), rel**alpha)
     counts = np.zeros(4)
     for _ in range(2_000):
-        idx = rb.sample(16)  # (members, batch)
-        assert idx.shape == (2, 16)
-        counts += np.bincount(idx[0], minlength=4)
-    want = raw**alpha / (raw**alpha).sum()
+        idx = rb.sample(16)  # (members, factors, batch)
+        assert idx.shape == (2, 1, 16)
+        counts += np.bincount(idx[0, 0], minlength=4)
+    want = rel**alpha / (rel**alpha).sum()
     np.testing.assert_allclose(counts / counts.sum(), want, atol=0.01)
+    np.testing.assert_allclose(rb.probabilities(0, 0), want)
+
+
+def test_a_rare_event_in_one_factor_is_singled_out_for_that_factors_network():
+    """One transition of 1000 surprises factor 1 only (a thaw, a status change). Its tree draws it
+    far above uniform; the other factors' trees are not distorted. The summed, squashed priority
+    of one tree per member (1 - e^-sum NLL, before) gave it ~1/1000, as every other transition."""
+    n = 1000
+    rb = PrioritizedReplay(2, (), np.int64, capacity=n, n_members=3, n_factors=4, alpha=0.5)
+    rng = np.random.default_rng(0)
+    rb.add(rng.random((n, 2)), rng.integers(0, 3, n), rng.random((n, 2)))
+    loss = rng.uniform(3.0, 6.0, size=(3, 4, n))  # typical per-factor NLLs of a young model
+    loss[:, 1, 417] = 300.0  # the rare event, in factor 1 only
+    rb.update(np.broadcast_to(np.arange(n), (3, 4, n)).copy(), loss)
+    uniform = 1.0 / n
+    for e in range(3):
+        assert rb.probabilities(e, 1)[417] > 5 * uniform
+        for j in (0, 2, 3):
+            assert rb.probabilities(e, j)[417] < 2 * uniform
+    draws = np.concatenate([rb.sample(32)[:, 1].ravel() for _ in range(200)])
+    assert np.mean(draws == 417) > 5 * uniform
+    before = (-np.expm1(-loss.sum(1))) ** 0.5  # the old priority: one tree per member, summed NLL
+    assert before[0, 417] / before[0].sum() < 1.01 * uniform
 
 
 def test_new_transitions_enter_at_the_maximum_priority_and_old_ones_are_overwritten():
     rb = PrioritizedReplay(1, (), np.int64, capacity=3, n_members=1, alpha=1.0, min_priority=0.05)
     rb.add(np.array([[0.0], [1.0]]), np.array([0, 1]), np.array([[0.0], [1.0]]))
-    np.testing.assert_allclose(rb.trees[0].get([0, 1]), [1.0, 1.0])
-    rb.update(np.array([[0, 1]]), np.array([[0.0, 0.5]]))  # loss 0 -> floor 0.05
-    np.testing.assert_allclose(rb.trees[0].get([0, 1]), [0.05, -np.expm1(-0.5)])
+    np.testing.assert_allclose(rb.trees[0][0].get([0, 1]), [1.0, 1.0])
+    rb.update(np.array([[[0, 1]]]), np.array([[[0.0, 0.5]]]))  # loss 0 -> floor 0.05; mean 0.25
+    np.testing.assert_allclose(rb.trees[0][0].get([0, 1]), [0.05, 2.0])
     rb.add(np.array([[2.0], [3.0]]), np.array([0, 1]), np.array([[2.0], [3.0]]))  # wraps onto slot 0
     assert len(rb) == 3 and rb.added == 4
     assert rb.obs[:, 0].tolist() == [3.0, 1.0, 2.0]
-    np.testing.assert_allclose(rb.trees[0].get([0, 2]), [1.0, 1.0])
+    np.testing.assert_allclose(rb.trees[0][0].get([0, 2]), [2.0, 2.0])  # the largest priority so far
 
 
 def test_replay_state_round_trip_continues_identically():
     def make():
-        return PrioritizedReplay(3, (), np.int64, capacity=50, n_members=2, alpha=0.5, seed=3)
+        return PrioritizedReplay(3, (), np.int64, capacity=50, n_members=2, alpha=0.5, seed=3, n_factors=3)
 
     rng = np.random.default_rng(0)
     a = make()
     a.add(rng.random((40, 3)), rng.integers(0, 4, 40), rng.random((40, 3)))
-    a.update(a.sample(8), rng.random((2, 8)))
+    a.update(a.sample(8), rng.random((2, 3, 8)))
     b = make()
     b.load_state_dict(a.state_dict())
     for _ in range(3):
         ia, ib = a.sample(8), b.sample(8)
         np.testing.assert_array_equal(ia, ib)
-        loss = rng.random((2, 8))
+        loss = rng.random((2, 3, 8))
         a.update(ia, loss)
         b.update(ib, loss)
-    np.testing.assert_array_equal(a.trees[1].tree, b.trees[1].tree)
+    np.testing.assert_array_equal(a.trees[1][2].tree, b.trees[1][2].tree)
 
 
 def test_replay_rejects_bad_parameters_with_the_value():
@@ -80,3 +104,7 @@ def test_replay_rejects_bad_parameters_with_the_value():
         PrioritizedReplay(1, (), np.int64, capacity=4, n_members=1, alpha=2.0)
     with pytest.raises(AgentConfigError, match="empty"):
         PrioritizedReplay(1, (), np.int64, capacity=4, n_members=1).sample(2)
+    rb = PrioritizedReplay(1, (), np.int64, capacity=4, n_members=2, n_factors=3)
+    rb.add(np.zeros((4, 1)), np.zeros(4, np.int64), np.zeros((4, 1)))
+    with pytest.raises(AgentConfigError, match=r"shaped \(members 2, factors 3, batch\)"):
+        rb.update(np.zeros((2, 4), np.int64), np.zeros((2, 4)))

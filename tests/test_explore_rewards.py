@@ -7,7 +7,8 @@ import torch
 
 import elden_kitchen  # noqa: F401  (registers the envs)
 from elden_kitchen.agent.explore.config import TrainConfig
-from elden_kitchen.agent.explore.learner import CHANGE_FLOOR, INPUT_FLOOR, DynamicsLearner
+from elden_kitchen.agent.explore.learner import CHANGE_FLOOR, INPUT_FLOOR, DynamicsLearner, dynamics_config
+from elden_kitchen.agent.explore.rewards import DensityThreshold, RunningCentre
 from elden_kitchen.agent.explore.train import make_venv
 from elden_kitchen.agent.explore.vec_env import IntrinsicRewardVecEnv, PolicyObservation
 from elden_kitchen.agent.spec import SpecView
@@ -49,7 +50,7 @@ def test_intrinsic_reward_is_finite_one_per_env_and_zero_during_warmup(method):
     for t, (_, rew, _, infos, _, _) in enumerate(steps):
         r_int = np.array([i["r_int"] for i in infos])
         r_ext = np.array([i["r_ext"] for i in infos])
-        assert r_int.shape == (cfg.n_envs,) and np.isfinite(r_int).all() and (r_int >= 0).all()
+        assert r_int.shape == (cfg.n_envs,) and np.isfinite(r_int).all()
         np.testing.assert_allclose(rew, r_ext + r_int, rtol=1e-6)
         if (t + 1) * cfg.n_envs <= cfg.warmup_steps:
             assert (r_int == 0).all()
@@ -127,3 +128,144 @@ def test_scales_of_bounded_variables_are_floored_by_their_range():
     in_std = learner.model.in_std.numpy()
     assert in_std[0] == pytest.approx(INPUT_FLOOR * 2.0)
     assert in_std[2] == pytest.approx(obs[:, 2].std(), rel=1e-4)
+
+
+def _constant_bonus_rollout(bonus: float, centre: bool = True, steps: int = 40):
+    """A Thawing rollout whose learner pays `bonus` on every transition, as the wrapper emits it."""
+    cfg = tiny("elden", n_envs=4)
+    raw = make_venv(cfg)
+    learner = DynamicsLearner(raw.envs[0].unwrapped.factor_spec, cfg)
+    learner.started = True  # pay from the first step; the model itself is never asked
+    learner.reward = lambda obs, a, nxt: (np.full(len(obs), bonus), {})  # type: ignore[method-assign]
+    venv = IntrinsicRewardVecEnv(raw, learner=learner, centre=centre)
+    return rollout(venv, steps)
+
+
+@pytest.mark.parametrize("bonus", [0.015, 0.06, 0.3])
+def test_a_constant_intrinsic_reward_does_not_change_which_policy_is_optimal(bonus):
+    """Success pays 1 and ends the episode; SB3 bootstraps time-outs, so never succeeding is worth
+    the per-step reward forever, sum_k gamma^k r = r / (1 - gamma). With the rewards the wrapper
+    emits, succeeding must stay worth more than never succeeding, whatever the (uninformative)
+    bonus: it must not be a living bonus (science audit E3: PPO's success 0.29 -> 0.005 with 0.06)."""
+    gamma = TrainConfig().gamma
+    r_int = np.concatenate(
+        [[i["r_int"] for i in infos] for _, _, _, infos, _, _ in _constant_bonus_rollout(bonus)]
+    )
+    stay = r_int.mean() / (1 - gamma)  # value of never succeeding, from the emitted rewards
+    succeed = 1.0 + r_int.mean()  # the success step's reward, then nothing
+    assert succeed > stay
+    np.testing.assert_allclose(r_int, 0.0, atol=1e-12)  # a constant carries no information: centred to 0
+
+
+def test_without_centring_the_same_bonus_makes_never_succeeding_the_better_choice():
+    gamma = TrainConfig().gamma
+    steps = _constant_bonus_rollout(0.06, centre=False)
+    r_int = np.concatenate([[i["r_int"] for i in infos] for _, _, _, infos, _, _ in steps])
+    assert r_int.mean() / (1 - gamma) > 1.0 + r_int.mean()  # the failure the centring removes
+
+
+def test_running_centre_removes_the_mean_and_keeps_the_differences():
+    c = RunningCentre(half_life=100)
+    rng = np.random.default_rng(0)
+    outs = [c(0.08 + 0.01 * rng.standard_normal(8)) for _ in range(200)]  # 1600 transitions
+    late = np.concatenate(outs[100:])
+    assert abs(late.mean()) < 2e-3  # the bonus's level is gone ...
+    assert late.std() == pytest.approx(0.01, rel=0.2)  # ... its information stays
+    # a rare, informative reward still stands out after centring
+    out = c(np.r_[np.full(7, 0.08), 0.5])
+    assert out[-1] > 0.3 and (out[:-1] < 0.01).all()
+    d = RunningCentre(half_life=100)
+    d.load_state_dict(c.state_dict())
+    x = rng.random(8)
+    np.testing.assert_array_equal(c(x), d(x))
+
+
+def test_batching_does_not_change_the_running_centre():
+    r = np.random.default_rng(1).random(800)
+    one, many = RunningCentre(half_life=300), RunningCentre(half_life=300)
+    one(r[:8])
+    many(r[:8])
+    one(r[8:])  # one rollout-sized batch ...
+    for s in range(8, 800, 8):  # ... or 99 step-sized ones: the same weights per transition
+        many(r[s : s + 8])
+    assert one.mean == pytest.approx(many.mean, rel=0.05)
+
+
+def test_density_threshold_follows_a_drifting_score_scale():
+    """The score's scale drifts ~25x while the model trains (audit §1 row 4): the rule keeps the
+    graph's density near its target; a threshold fixed at the start does not."""
+    rng = np.random.default_rng(0)
+    t = DensityThreshold(target=0.1, half_life=200)
+
+    def batch(scale: float) -> torch.Tensor:
+        return torch.as_tensor(scale * rng.lognormal(0.0, 1.5, size=(8, 5, 4, 5)))
+
+    def density(scores: torch.Tensor, eps: float) -> float:
+        off = ~torch.eye(4, 5, dtype=torch.bool)
+        return float((scores[:, :, off] >= eps).double().mean())
+
+    for _ in range(50):
+        t.update(batch(0.2))
+    first = t.epsilon
+    assert density(batch(0.2), first) == pytest.approx(0.1, abs=0.03)
+    for _ in range(300):  # 2400 transitions: 12 half-lives
+        t.update(batch(5.0))
+    late = batch(5.0)
+    assert density(late, t.epsilon) == pytest.approx(0.1, abs=0.03)
+    assert density(late, first) > 0.6  # the fixed threshold's graph would be dense
+    assert t.epsilon / first == pytest.approx(25.0, rel=0.3)
+
+
+def test_elden_graph_keeps_its_target_density_without_ground_truth():
+    """The online graph on Thawing at the default rule stays near target_density (the fixed 0.05
+    gave 0.38-0.86 against a true density of 0.045). The rule never sees `local_dependencies`."""
+    torch.set_num_threads(1)
+    cfg = tiny("elden", n_envs=8, warmup_steps=160, pretrain_updates=60, dyn_width=16)
+    raw = make_venv(cfg)
+    learner = DynamicsLearner(raw.envs[0].unwrapped.factor_spec, cfg)
+    venv = IntrinsicRewardVecEnv(raw, learner=learner)
+    for _ in rollout(venv, 60):
+        if learner.started:
+            learner.update(1)
+    stats = venv.pop_step_stats()
+    assert stats["graph_density"] == pytest.approx(cfg.target_density, rel=0.5)
+    assert learner.epsilon == stats["epsilon"] or learner.epsilon > 0
+
+
+def test_exploration_graph_scores_categorical_outputs_on_probabilities():
+    """log p of classes the model rules out gave spurious scores of ~5 against 0.03-0.16 for true
+    edges (audit §2.2); the exploration graph differentiates p."""
+    spec = SpecView.of(make_venv(tiny("elden")).envs[0].unwrapped.factor_spec)
+    assert dynamics_config(spec, tiny("elden"), 10).categorical_output == "prob"
+    assert (
+        dynamics_config(spec, tiny("elden", categorical_output="log_prob"), 10).categorical_output
+        == "log_prob"
+    )
+
+
+def test_each_factor_network_trains_on_its_own_prioritized_batch():
+    """Channel j of member e gets tree (e, j)'s batch as its input, and factor j's targets from it."""
+    torch.set_num_threads(1)
+    cfg = tiny("elden", warmup_steps=30, pretrain_updates=0)
+    raw = make_venv(cfg)
+    learner = DynamicsLearner(raw.envs[0].unwrapped.factor_spec, cfg)
+    venv = IntrinsicRewardVecEnv(raw, learner=learner)
+    rollout(venv, 12)
+    m, rb = learner.model, learner.replay
+    e, n, b = cfg.ensemble, learner.spec.n_factors, 5
+    idx = np.random.default_rng(0).integers(0, len(rb), (e, n, b))
+    x, tg = learner.batch(idx)
+    assert x.shape[:3] == (e, b, n)
+    lay = m.layout
+    for ei in range(e):
+        for j in range(n):
+            sel = idx[ei, j]
+            own_x = m.encode(rb.obs[sel], rb.action[sel])
+            torch.testing.assert_close(x[ei, :, j], own_x)
+            own = m.targets(rb.obs[sel], rb.next_obs[sel])
+            sl = slice(j * lay.o_max, (j + 1) * lay.o_max)
+            torch.testing.assert_close(tg.cont[ei, :, sl], own.cont[:, sl])
+            for g in np.flatnonzero(lay.out_cat_factor == j):
+                torch.testing.assert_close(tg.cat[ei, :, g], own.cat[:, g])
+    learner.update(2)  # the trainer takes per-channel batches (penalty and mixup included)
+    assert learner.updates == 2 and learner.skipped == 0

@@ -52,7 +52,7 @@ def test_tiny_run_writes_checkpoint_logs_and_plot(tmp_path):
         assert tuple(f.readline().strip().split(",")) == COLUMNS
     last = rows[-1]
     assert last["dyn_updates"] > 4 and last["replay_size"] == 128
-    assert 0 <= last["graph_density"] <= 1 and last["r_int_mean"] >= 0
+    assert 0 <= last["graph_density"] <= 1 and last["r_int_raw_mean"] >= 0
     assert rows[0]["r_int_mean"] == 0.0  # warm-up: no intrinsic reward in the first rollout
     assert load_checkpoint(out)["num_timesteps"] == 128
     summary = json.loads((out / "summary.json").read_text())
@@ -149,7 +149,7 @@ def test_same_seed_gives_identical_rollouts_and_rewards(tmp_path):
     assert train(c, *short, method="curiosity", seed=1) == 0
     ra, rb, rc = (read_csv(p / "progress.csv") for p in (a, b, c))
     assert comparable(ra) == comparable(rb)
-    assert ra[-1]["r_int_mean"] > 0  # the intrinsic reward took part
+    assert ra[-1]["r_int_raw_mean"] > 0  # the intrinsic reward took part
     assert [r["rollout_digest"] for r in ra] != [r["rollout_digest"] for r in rc]
 
 

@@ -156,6 +156,8 @@ class DynamicsCallback(BaseCallback):
             "replay_size": len(lr.replay) if lr is not None else 0,
             "graph_density": stats.get("graph_density", math.nan),
             "graph_disagreement": stats.get("graph_disagreement", math.nan),
+            "r_int_raw_mean": stats.get("r_int_raw", math.nan),
+            "epsilon": stats.get("epsilon", math.nan),
             **{k: self._ppo.get(k, math.nan) for k in _PPO_KEYS},
             "rollout_digest": digest,
             "steps_per_s": (self.num_timesteps - self._steps_at_start) / max(now - self._t_rollout, 1e-9),

@@ -10,7 +10,9 @@ metadata. Defaults follow the seed's Table 4 where they fit a 2-core CPU; where 
 | `dyn_lr` | 3e-4 | 1e-5 | runs here make 10^3-10^4 dynamics updates, not ~10^6; 1e-5 would leave the model untrained (Table 2's detection rate is 3e-4) |
 | `dyn_width` | 32 | 64 (grid worlds), 128 (Kitchen) | ELDEN's reward needs the ensemble's full input Jacobian for every transition: ~8 ms per transition at width 32, ~17 ms at 64 on one core |
 | `warmup_steps` | 2 000 | 20 000 | scaled with the budget: about 5 % of a 40k-step run |
-| `epsilon` | 0.05 | 3e-4 | our graph differentiates the prediction in standardized units (`agent/graph.py`), not the loss; 0.05 is the detection model's deployed threshold |
+| `threshold` | `density`: ε follows the scores so that the graph keeps `target_density` of its off-diagonal entries | fixed ε = 3e-4 | the score's scale drifts ~25x while the model trains (science audit, §1 row 4), so no fixed ε is right for long; the rule reads only the model's own scores, never ground truth |
+| `categorical_output` | `prob` | the loss | our graph differentiates the prediction (`agent/graph.py`), not the loss; with log p, classes the model rules out give spurious scores of ~5 against 0.03-0.16 for true edges (audit §2.2) |
+| `intrinsic_centre` | on | off | success ends the episode; an uncentred bonus above 1 - gamma per step makes success the worse choice (`rewards.RunningCentre`) |
 
 Everything else is Table 4 (lr 1e-4, batch 32, clip 0.1, tanh [128, 128], GAE 0.98, intrinsic
 coefficient 1, one dynamics update per policy step, ensemble 5, PER alpha 0.5, mixup Beta(0.1, 0.1)
@@ -121,8 +123,34 @@ class TrainConfig:
     mixup_alpha: float = field(
         default=0.1, metadata=_help("mixup Beta(a, a) on all-categorical envs (0: off; never on continuous)")
     )
+    intrinsic_centre: bool = field(
+        default=True,
+        metadata=_help(
+            "subtract the intrinsic reward's running mean, so it is never a living bonus (success ends "
+            "the episode)"
+        ),
+    )
+    threshold: Literal["density", "fixed"] = field(
+        default="density",
+        metadata=_help(
+            "edge threshold of the elden graph: density (follows the scores' scale so the graph keeps "
+            "target_density of its off-diagonal entries) or fixed (epsilon)"
+        ),
+    )
+    target_density: float = field(
+        default=0.1,
+        metadata=_help("share of off-diagonal graph entries that are edges, with threshold=density"),
+    )
     epsilon: float = field(
-        default=0.05, metadata=_help("threshold on |d prediction / d input| for an edge (elden)")
+        default=0.05,
+        metadata=_help(
+            "fixed threshold on |d prediction / d input| for an edge (elden, threshold=fixed); with "
+            "threshold=density only the first reward batch's starting point"
+        ),
+    )
+    categorical_output: Literal["prob", "log_prob", "sqrt_prob"] = field(
+        default="prob",
+        metadata=_help("what the graph differentiates for a categorical output: p, log p or 2 sqrt(p)"),
     )
     graph_score: str = field(
         default="jacobian",
@@ -145,6 +173,14 @@ class TrainConfig:
             raise AgentConfigError(f"unknown method {self.method!r}; valid methods: {', '.join(METHODS)}")
         if self.policy_obs not in ("onehot", "raw"):
             raise AgentConfigError(f"policy_obs must be 'onehot' or 'raw', got {self.policy_obs!r}")
+        if self.threshold not in ("density", "fixed"):
+            raise AgentConfigError(f"threshold must be 'density' or 'fixed', got {self.threshold!r}")
+        if self.categorical_output not in ("prob", "log_prob", "sqrt_prob"):
+            raise AgentConfigError(
+                f"categorical_output must be 'prob', 'log_prob' or 'sqrt_prob', got {self.categorical_output!r}"
+            )
+        if not 0.0 < float(self.target_density) < 1.0:
+            raise AgentConfigError(f"target_density must lie in (0, 1), got {self.target_density}")
         if self.train_at not in ("step", "rollout"):
             raise AgentConfigError(f"train_at must be 'step' or 'rollout', got {self.train_at!r}")
         for name in ("steps", "checkpoint_every", "n_envs", "n_steps", "batch_size", "n_epochs",

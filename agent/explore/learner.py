@@ -8,7 +8,8 @@ Life cycle (all counts in env steps, over all envs):
    of its declared range, see `_declared_ranges`) and the model makes `pretrain_updates` updates, so the first rewards come from a model that has
    seen the data rather than from random weights;
 3. online: `updates_per_step` updates per vectorized env step (Table 4: one per policy step), each
-   member on its own prioritized batch; priorities follow each member's per-sample loss.
+   (member, factor) network on its own prioritized batch; priorities follow that factor's
+   per-sample loss (see `replay`), so a rare event in one factor is replayed for its network.
 
 `elden`, `curiosity` and `disagreement` share ELDEN's model and loss (NLL, mixup on categorical
 data, the annealed partial-derivative penalty); `cai` trains the pCMI model (random input token
@@ -34,7 +35,14 @@ from ..spec import FactorSpecLike, SpecView
 from ..training import Trainer
 from .config import TrainConfig
 from .replay import PrioritizedReplay
-from .rewards import RewardStats, cai_reward, curiosity_reward, disagreement_reward, elden_reward
+from .rewards import (
+    DensityThreshold,
+    RewardStats,
+    cai_reward,
+    curiosity_reward,
+    disagreement_reward,
+    elden_reward,
+)
 
 # Floors of the input and change scales, as fractions of a variable's declared range (see
 # DynamicsLearner._declared_ranges).
@@ -60,6 +68,7 @@ def dynamics_config(spec: SpecView, config: TrainConfig, n_batches: int) -> Dyna
         lam=config.dyn_lam,
         mixup_alpha=config.mixup_alpha if categorical else 0.0,
         epsilon=config.epsilon,
+        categorical_output=config.categorical_output,
         **score_variant(config.graph_score),
     )
 
@@ -93,8 +102,13 @@ class DynamicsLearner:
         act_dtype = np.int64 if self.spec.action_n else np.float32
         self.replay = PrioritizedReplay(
             self.spec.flat_size, act_shape, act_dtype, config.replay_capacity, config.ensemble,
-            alpha=config.per_alpha, seed=config.seed,
+            alpha=config.per_alpha, seed=config.seed, n_factors=self.spec.n_factors,
         )  # fmt: skip
+        lay = self.model.layout
+        self._cat_factor = torch.as_tensor(lay.out_cat_factor, dtype=torch.long)
+        self.threshold: DensityThreshold | None = None
+        if config.threshold == "density":
+            self.threshold = DensityThreshold(config.target_density)
         self.started = False
         self.seconds = {"reward": 0.0, "dynamics": 0.0}
         self._loss_sum = 0.0
@@ -147,29 +161,45 @@ class DynamicsLearner:
                 slot += size
         return span
 
+    def batch(self, idx: np.ndarray) -> tuple[torch.Tensor, Targets]:
+        """Replay indices (E, N, B), one batch per (member, factor) network, -> per-channel token
+        inputs (E, B, N, T, D) (channel j holds batch j) and the targets with each factor's slots
+        taken from its own batch."""
+        m = self.model
+        e, n, b = idx.shape
+        flat = idx.reshape(-1)
+        obs, nxt = self.replay.obs[flat], self.replay.next_obs[flat]
+        with torch.no_grad():
+            x = m.encode(obs, self.replay.action[flat])  # (E*N*B, T, D)
+            tg = m.targets(obs, nxt)
+        x = x.view(e, n, b, *x.shape[1:]).transpose(1, 2)  # (E, B, N, T, D)
+        o = m.layout.o_max
+        cont = tg.cont.view(e, n, b, n, o).transpose(1, 2)  # (E, B, batch of j, factor k, O)
+        jj = torch.arange(n)
+        cont = cont[:, :, jj, jj].reshape(e, b, n * o)  # factor j's slots from batch j
+        cat = tg.cat.view(e, n, b, *tg.cat.shape[1:]).transpose(1, 2)  # (E, B, N, G, C)
+        g = torch.arange(cat.shape[3])
+        cat = cat[:, :, self._cat_factor, g]  # (E, B, G, C): group g from its factor's batch
+        return x, Targets(cont, cat)
+
     def update(self, n: int) -> None:
-        """n updates, each member on its own prioritized batch; then the batch's priorities."""
+        """n updates, each (member, factor) network on its own prioritized batch; then those
+        batches' priorities from each factor's own NLL."""
         if not self.started or n <= 0:
             return
         t0 = time.perf_counter()
-        e, b = self.config.ensemble, self.config.dyn_batch
+        b = self.config.dyn_batch
         m = self.model
         self.method.train()
         for _ in range(n):
-            idx = self.replay.sample(b)  # (E, B)
-            flat = idx.reshape(-1)
-            obs, nxt = self.replay.obs[flat], self.replay.next_obs[flat]
-            with torch.no_grad():
-                x = m.encode(obs, self.replay.action[flat])
-                tg = m.targets(obs, nxt)
-            x = x.view(e, b, *x.shape[1:])
-            targets = Targets(tg.cont.view(e, b, -1), tg.cat.view(e, b, *tg.cat.shape[1:]))
+            idx = self.replay.sample(b)  # (E, N, B)
+            x, targets = self.batch(idx)
             stats = self.trainer.step(x, targets)
             with torch.no_grad():
-                nll = m.nll(m(x).raw, targets).sum(-1)  # (E, B)
-            self.replay.update(idx, nll.cpu().double().numpy())
+                nll = m.nll(m(x).raw, targets)  # (E, B, N): factor j's NLL on batch j
+            self.replay.update(idx, nll.transpose(1, 2).cpu().double().numpy())
             if stats is not None:
-                self._loss_sum += float(nll.mean())
+                self._loss_sum += float(nll.sum(-1).mean())
                 self._loss_n += 1
         self.method.eval()
         self.seconds["dynamics"] += time.perf_counter() - t0
@@ -199,7 +229,7 @@ class DynamicsLearner:
         t0 = time.perf_counter()
         c = self.config
         if c.method == "elden":
-            r, stats = elden_reward(self.model, obs, action, c.epsilon)
+            r, stats = elden_reward(self.model, obs, action, self.threshold or c.epsilon)
         elif c.method == "curiosity":
             r, stats = curiosity_reward(self.model, obs, action, next_obs)
         elif c.method == "disagreement":
@@ -211,13 +241,21 @@ class DynamicsLearner:
         self.seconds["reward"] += time.perf_counter() - t0
         return np.nan_to_num(r, nan=0.0, posinf=0.0, neginf=0.0), stats
 
+    @property
+    def epsilon(self) -> float:
+        """The edge threshold in use: the density rule's current value (before its first batch,
+        `config.epsilon`), or the fixed `config.epsilon`."""
+        t = self.threshold
+        return t.epsilon if t is not None and t.count else self.config.epsilon
+
     def graphs(self, obs: np.ndarray, action: np.ndarray) -> np.ndarray:
         """The model's local dependency graphs for raw flat states (B, D) and actions: (B, N, N+1)
-        edge frequencies over the ensemble members, an edge being score >= `config.epsilon` (the
-        Jacobian graph of agent/graph.py, whatever the reward method). Needs a started learner."""
+        edge frequencies over the ensemble members, an edge being score >= `epsilon` (the Jacobian
+        graph of agent/graph.py, whatever the reward method; the threshold is read, not updated).
+        Needs a started learner."""
         if not self.started:
             raise RuntimeError("the dynamics model has not started training; no graphs yet")
-        g = dependency_graph(dependency_scores(self.model, obs, action), self.config.epsilon)
+        g = dependency_graph(dependency_scores(self.model, obs, action), self.epsilon)
         return g.to(torch.float64).mean(1).cpu().numpy()
 
     # --- checkpoints -------------------------------------------------------------------------
@@ -235,6 +273,7 @@ class DynamicsLearner:
             "started": self.started,
             "seconds": dict(self.seconds),
             "loss": (self._loss_sum, self._loss_n),
+            "threshold": None if self.threshold is None else self.threshold.state_dict(),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -249,4 +288,6 @@ class DynamicsLearner:
         self.started = bool(state["started"])
         self.seconds = dict(state["seconds"])
         self._loss_sum, self._loss_n = state["loss"]
+        if self.threshold is not None and state.get("threshold") is not None:
+            self.threshold.load_state_dict(state["threshold"])
         self.method.eval()

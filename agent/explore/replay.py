@@ -1,15 +1,19 @@
-"""Prioritized replay of the dynamics model's transitions: a numpy sum-tree per ensemble member.
+"""Prioritized replay of the dynamics model's transitions: a numpy sum-tree per ensemble member and
+predicted factor, as the original keeps one per member and output variable.
 
-Sampling is proportional to the stored priority, which is the raw priority to the power alpha
-(the seed's PER "level of prioritization", 0.5; alpha 0 is uniform sampling). New transitions
-enter at the largest stored priority, so each is drawn soon after it arrives. After a member
-trains on a batch, its priorities become p = clip((1 - exp(-loss))^alpha, min_priority, 1), with
-loss that member's per-sample negative log-likelihood summed over factors: the original's
-1 - e^{-CE} for categorical outputs, the same squashing for continuous ones so one bounded scale
-serves both. As in the original there is no importance-sampling correction.
+Each (member e, factor j) tree holds its own priorities and draws its own batch, which trains factor
+j's network of member e (`DynamicsLearner.update` gives every channel its batch). So a transition that
+is rare for one factor (the meatball's status changing, a thaw) is replayed for that factor's network,
+not drowned by the other factors' errors as one summed loss per member was (science audit §1 row 8:
+kitchen priorities 0.61/0.82/1.00 at the 10/50/90 % quantiles, i.e. near-uniform sampling).
 
-Each ensemble member samples its own batch from its own tree (the members' losses differ), which
-is how the original's per-channel trees keep ensemble members decorrelated.
+Sampling is proportional to the stored priority p = clip((loss / scale)^alpha, min_priority,
+1 / min_priority): loss is the factor's own per-sample negative log-likelihood [nats] (raw, not
+squashed by 1 - e^-x, which saturated), scale the running mean of that tree's batch losses, so a
+priority says "this many times harder than typical" while the model's loss falls; alpha is the
+seed's "level of prioritization" (0.5; 0 is uniform). New transitions enter at the tree's largest
+stored priority, so each is drawn soon after it arrives. As in the original there is no
+importance-sampling correction.
 """
 
 from __future__ import annotations
@@ -90,11 +94,13 @@ class SumTree:
 
 
 class PrioritizedReplay:
-    """A ring buffer of transitions (flat obs, action, flat next obs) with one sum-tree per member.
+    """A ring buffer of transitions (flat obs, action, flat next obs) with one sum-tree per (member, factor).
 
     capacity: transitions kept (oldest overwritten) [transitions]
+    n_members, n_factors: the trees, n_members x n_factors (n_factors 1: one tree per member)
     alpha: prioritization exponent (0: uniform)
-    min_priority: floor of a stored priority, so no transition starves
+    min_priority: floor of a stored priority (so no transition starves); the cap is its inverse
+    scale_decay: per update, of the running mean loss that priorities are relative to
     """
 
     def __init__(
@@ -107,19 +113,27 @@ class PrioritizedReplay:
         alpha: float = 0.5,
         min_priority: float = 0.05,
         seed: int = 0,
+        n_factors: int = 1,
+        scale_decay: float = 0.99,
     ):
-        if capacity < 1 or n_members < 1:
-            raise AgentConfigError(f"capacity and n_members must be >= 1, got {capacity}, {n_members}")
+        if capacity < 1 or n_members < 1 or n_factors < 1:
+            raise AgentConfigError(
+                f"capacity, n_members and n_factors must be >= 1, got {capacity}, {n_members}, {n_factors}"
+            )
         if not 0.0 <= alpha <= 1.0:
             raise AgentConfigError(f"PER alpha must lie in [0, 1], got {alpha}")
         if not 0.0 < min_priority <= 1.0:
             raise AgentConfigError(f"min_priority must lie in (0, 1], got {min_priority}")
+        if not 0.0 <= scale_decay < 1.0:
+            raise AgentConfigError(f"scale_decay must lie in [0, 1), got {scale_decay}")
         self.capacity, self.alpha, self.min_priority = int(capacity), float(alpha), float(min_priority)
+        self.n_members, self.n_factors, self.scale_decay = int(n_members), int(n_factors), float(scale_decay)
         self.obs = np.zeros((capacity, obs_dim), np.float32)
         self.next_obs = np.zeros((capacity, obs_dim), np.float32)
         self.action = np.zeros((capacity, *action_shape), action_dtype)
-        self.trees = [SumTree(capacity) for _ in range(n_members)]
-        self.max_priority = np.ones(n_members, np.float64)
+        self.trees = [[SumTree(capacity) for _ in range(n_factors)] for _ in range(n_members)]
+        self.max_priority = np.ones((n_members, n_factors), np.float64)
+        self.scale = np.full((n_members, n_factors), np.nan)
         self.rng = np.random.default_rng(seed)
         self.pos = 0
         self.full = False
@@ -129,51 +143,77 @@ class PrioritizedReplay:
         return self.capacity if self.full else self.pos
 
     def add(self, obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray) -> None:
-        """Append a batch of transitions at the current maximum priority of each member."""
+        """Append a batch of transitions at the current maximum priority of each tree."""
         n = len(obs)
         idx = (self.pos + np.arange(n)) % self.capacity
         self.obs[idx], self.action[idx], self.next_obs[idx] = obs, action, next_obs
-        for tree, p in zip(self.trees, self.max_priority):
-            tree.update(idx, p)
+        for e in range(self.n_members):
+            for j in range(self.n_factors):
+                self.trees[e][j].update(idx, self.max_priority[e, j])
         self.added += n
         self.full = self.full or self.pos + n >= self.capacity
         self.pos = int((self.pos + n) % self.capacity)
 
     def sample(self, batch_size: int) -> np.ndarray:
-        """Indices (E, batch_size): member e's batch from member e's tree."""
+        """Indices (E, F, batch_size): the batch of member e's factor-j network from tree (e, j)."""
         if len(self) == 0:
             raise AgentConfigError("the replay buffer is empty")
-        return np.stack([t.sample(batch_size, self.rng) for t in self.trees])
+        return np.stack([np.stack([t.sample(batch_size, self.rng) for t in row]) for row in self.trees])
 
-    def priority(self, loss: np.ndarray) -> np.ndarray:
-        """Stored priority for per-sample losses (any shape) [nats]."""
-        raw = -np.expm1(-np.maximum(np.asarray(loss, np.float64), 0.0))
-        return np.clip(raw**self.alpha, self.min_priority, 1.0)
+    def probabilities(self, member: int = 0, factor: int = 0) -> np.ndarray:
+        """(len,) the probability that one draw of tree (member, factor) picks each stored transition."""
+        t = self.trees[member][factor]
+        leaves = t.tree[t.size : t.size + len(self)]
+        return leaves / leaves.sum()
+
+    def priority(self, loss: np.ndarray, scale: Any = 1.0) -> np.ndarray:
+        """Stored priority for per-sample losses [nats] relative to `scale` (broadcast)."""
+        rel = np.maximum(np.asarray(loss, np.float64), 0.0) / np.maximum(np.asarray(scale, np.float64), 1e-12)
+        return np.clip(rel**self.alpha, self.min_priority, 1.0 / self.min_priority)
 
     def update(self, index: np.ndarray, loss: np.ndarray) -> None:
-        """New priorities from each member's per-sample loss; index and loss shaped (E, B)."""
-        p = self.priority(loss)
-        for e, tree in enumerate(self.trees):
-            tree.update(index[e], p[e])
-            self.max_priority[e] = max(self.max_priority[e], float(p[e].max()))
+        """New priorities from per-sample losses; index and loss shaped (E, F, B): tree (e, j)'s
+        batch and factor j's loss under member e on it."""
+        loss = np.asarray(loss, np.float64)
+        if index.shape != loss.shape or index.shape[:2] != (self.n_members, self.n_factors):
+            raise AgentConfigError(
+                f"index and loss must be shaped (members {self.n_members}, factors {self.n_factors}, batch), "
+                f"got {index.shape} and {loss.shape}"
+            )
+        batch_mean = np.maximum(loss, 0.0).mean(-1)
+        d = self.scale_decay
+        self.scale = np.where(np.isnan(self.scale), batch_mean, d * self.scale + (1 - d) * batch_mean)
+        p = self.priority(loss, self.scale[..., None])
+        for e in range(self.n_members):
+            for j in range(self.n_factors):
+                self.trees[e][j].update(index[e, j], p[e, j])
+        self.max_priority = np.maximum(self.max_priority, p.max(-1))
 
     def state_dict(self) -> dict[str, Any]:
         n = len(self)
+        leaves = np.stack([np.stack([t.tree[t.size : t.size + n] for t in row]) for row in self.trees])
         return {
             "obs": self.obs[:n].copy(), "action": self.action[:n].copy(), "next_obs": self.next_obs[:n].copy(),
-            "leaves": np.stack([t.tree[t.size : t.size + n] for t in self.trees]),
-            "max_priority": self.max_priority.copy(), "rng": self.rng.bit_generator.state,
-            "pos": self.pos, "full": self.full, "added": self.added,
+            "leaves": leaves, "max_priority": self.max_priority.copy(), "scale": self.scale.copy(),
+            "rng": self.rng.bit_generator.state, "pos": self.pos, "full": self.full, "added": self.added,
         }  # fmt: skip
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         n = len(state["obs"])
         if n > self.capacity:
             raise AgentConfigError(f"saved replay holds {n} transitions, more than capacity {self.capacity}")
+        leaves = np.asarray(state["leaves"])
+        if leaves.shape[:2] != (self.n_members, self.n_factors):
+            raise AgentConfigError(
+                f"saved replay has {leaves.shape[0]} x {leaves.shape[1]} trees, this one "
+                f"{self.n_members} x {self.n_factors} (members x factors)"
+            )
         self.obs[:n], self.action[:n], self.next_obs[:n] = state["obs"], state["action"], state["next_obs"]
-        for tree, leaves in zip(self.trees, state["leaves"]):
-            tree.tree[:] = 0.0
-            tree.update(np.arange(n), leaves)
+        for row, row_leaves in zip(self.trees, leaves):
+            for tree, lv in zip(row, row_leaves):
+                tree.tree[:] = 0.0
+                tree.update(np.arange(n), lv)
         self.max_priority = np.asarray(state["max_priority"], np.float64).copy()
+        self.scale = np.asarray(state["scale"], np.float64).copy()
         self.rng.bit_generator.state = state["rng"]
         self.pos, self.full, self.added = int(state["pos"]), bool(state["full"]), int(state["added"])

@@ -8,12 +8,14 @@
 | `cai` | pCMI of the action token (Seitzer et al.'s causal action influence), clipped at 0, averaged over members and child factors [nats] | >= 0 |
 
 `elden` and `cai` also report graph statistics: edge density (off-diagonal edges present, mean over
-members) and, for elden, the disagreement itself. All functions take raw flat states (B, D) and
+members) and, for elden, the disagreement itself and the threshold used. The elden threshold is fixed
+or a `DensityThreshold` that follows the score's scale; `RunningCentre` centres any of the rewards. All functions take raw flat states (B, D) and
 actions (B,) or (B, A) and return float64 numpy arrays of shape (B,).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any, cast
 
 import numpy as np
@@ -39,17 +41,71 @@ def _uncertain_factors(model: EnsembleDynamics, spec: SpecView, obs: Any, action
     return torch.stack([varies[:, s].any(-1) for s in spec.slices], dim=-1)
 
 
+class DensityThreshold:
+    """An edge threshold that follows the score's scale, keeping the graph's density near a target.
+
+    Why: the Jacobian scores' scale drifts about 25x while the online model trains (science audit,
+    §1 row 4: 90 % quantile 0.20 at 2k steps, 5.4 at 8k), so a fixed epsilon gives a graph 8-19x
+    denser than the interactions it should mark at one point and an empty one at another. A threshold
+    at the (1 - target) quantile of the off-diagonal scores (pooled over samples, members, children
+    and parents) marks the `target` share of entries with the largest scores as edges, so the graph
+    stays sparse whatever the scale, and child rows whose scores are all small get no edges. It reads
+    only the model's own scores: no ground truth.
+
+    The batch quantile is smoothed in log space (scores span decades) with a half-life of `half_life`
+    transitions, each transition weighing the same however rewards are batched; the first batch sets it.
+    """
+
+    def __init__(self, target: float, half_life: float = 2_000.0, start: float | None = None):
+        if not 0.0 < target < 1.0:
+            raise ValueError(f"target density must lie in (0, 1), got {target}")
+        if not half_life > 0:
+            raise ValueError(f"half_life must be > 0 transitions, got {half_life}")
+        self.target = float(target)
+        self.decay = 0.5 ** (1.0 / float(half_life))
+        self.epsilon = float(start) if start is not None else math.nan
+        self.count = 0
+
+    def update(self, scores: Tensor) -> float:
+        """Fold a batch of scores (B, E, N, N+1) into the threshold; returns the new threshold."""
+        b, n = scores.shape[0], scores.shape[2]
+        off = _off_diagonal(n, scores.shape[3], scores.device)
+        vals = scores[:, :, off].detach().reshape(-1).to(torch.float64)
+        vals = vals[torch.isfinite(vals)]
+        if b == 0 or vals.numel() == 0:
+            return self.epsilon
+        q = max(float(torch.quantile(vals, 1.0 - self.target)), 1e-12)
+        if self.count == 0:
+            self.epsilon = q
+        else:
+            keep = self.decay**b
+            self.epsilon = math.exp(keep * math.log(self.epsilon) + (1 - keep) * math.log(q))
+        self.count += b
+        return self.epsilon
+
+    def state_dict(self) -> dict[str, float]:
+        return {"epsilon": self.epsilon, "count": self.count}
+
+    def load_state_dict(self, state: dict[str, float]) -> None:
+        self.epsilon, self.count = float(state["epsilon"]), int(state["count"])
+
+
 def elden_reward(
-    model: EnsembleDynamics, obs: Any, action: Any, epsilon: float
+    model: EnsembleDynamics, obs: Any, action: Any, epsilon: float | DensityThreshold
 ) -> tuple[np.ndarray, RewardStats]:
+    """ELDEN's reward; `epsilon` a fixed threshold or a `DensityThreshold` (updated with the batch)."""
     spec = model.spec
-    graph = dependency_graph(dependency_scores(model, obs, action), epsilon)  # (B, E, N, T)
+    scores = dependency_scores(model, obs, action)  # (B, E, N, T)
+    eps = epsilon.update(scores) if isinstance(epsilon, DensityThreshold) else float(epsilon)
+    graph = dependency_graph(scores, eps)
     gate = _uncertain_factors(model, spec, obs, action)
     r = graph_disagreement(graph & gate[:, None, :, None])
     off = _off_diagonal(spec.n_factors, spec.n_factors + 1, graph.device)
     density = graph[:, :, off].to(torch.float64).mean()
     r_np = r.detach().cpu().double().numpy()
-    return r_np, {"graph_density": float(density), "graph_disagreement": float(r_np.mean())}
+    return r_np, {
+        "graph_density": float(density), "graph_disagreement": float(r_np.mean()), "epsilon": eps,
+    }  # fmt: skip
 
 
 @torch.no_grad()
@@ -95,3 +151,45 @@ def cai_reward(
     off = _off_diagonal(n, n + 1, cmi.device)
     density = (cmi[:, :, off] >= epsilon).to(torch.float64).mean()
     return r.detach().cpu().double().numpy(), {"graph_density": float(density)}
+
+
+class RunningCentre:
+    """Subtracts a running mean from the intrinsic reward, so that it never pays for staying alive.
+
+    Why: success ends an episode and SB3 bootstraps time-outs with gamma, so a per-step bonus of mean
+    c is worth about c / (1 - gamma) for as long as the episode goes on; with gamma 0.99 any c above
+    0.01 makes succeeding (+1, then nothing) the worse choice (the science audit's E3: a constant
+    bonus of ELDEN's early size, 0.06, takes PPO's Thawing success from 0.29 to 0.005). A centred
+    reward has mean 0 under the current data, so continuing is worth no more than stopping, and a
+    constant reward becomes exactly 0: it cannot change which policy is optimal.
+
+    The mean is exponential with a half-life of `half_life` transitions, each transition weighing the
+    same whether rewards come one vector step or one rollout at a time; it is updated with a batch
+    before the batch is centred (the first batch sets it).
+    """
+
+    def __init__(self, half_life: float = 2_000.0):
+        if not half_life > 0:
+            raise ValueError(f"half_life must be > 0 transitions, got {half_life}")
+        self.decay = 0.5 ** (1.0 / float(half_life))  # per transition
+        self.mean = 0.0
+        self.count = 0
+
+    def update(self, r: np.ndarray) -> None:
+        r = np.asarray(r, np.float64).reshape(-1)
+        if not len(r):
+            return
+        keep = self.decay ** len(r)
+        self.mean = float(r.mean()) if self.count == 0 else keep * self.mean + (1 - keep) * float(r.mean())
+        self.count += len(r)
+
+    def __call__(self, r: np.ndarray) -> np.ndarray:
+        """The batch's rewards minus the running mean (updated with the batch first)."""
+        self.update(r)
+        return np.asarray(r, np.float64) - self.mean
+
+    def state_dict(self) -> dict[str, float]:
+        return {"mean": self.mean, "count": self.count}
+
+    def load_state_dict(self, state: dict[str, float]) -> None:
+        self.mean, self.count = float(state["mean"]), int(state["count"])

@@ -10,6 +10,7 @@ Columns of `progress.csv` (one row per rollout, `step` = env steps so far, over 
 | `dyn_loss` | mean NLL per sample (summed over factors) of this rollout's dynamics updates, each on its own batch right after the update [nats] |
 | `dyn_updates`, `dyn_skipped`, `replay_size` | dynamics updates so far, non-finite steps skipped, transitions in replay |
 | `graph_density`, `graph_disagreement` | off-diagonal edges present (mean over members) and ELDEN's reward before the coefficient, per step |
+| `r_int_raw_mean`, `epsilon` | the intrinsic reward per step before centring and the coefficient (`r_int_mean` is what PPO gets: centred, scaled), and ELDEN's edge threshold, per step |
 | `ppo_*` | the losses, approx. KL and clip fraction of the PPO update that preceded this rollout |
 | `rollout_digest` | a hash of the rollout's actions and rewards: equal digests, equal rollouts |
 | `steps_per_s`, `wall_s`, `reward_s`, `dynamics_s` | throughput of this rollout, cumulative wall time, and this rollout's seconds spent on intrinsic rewards and dynamics updates (the only columns that vary between identical runs) |
@@ -29,7 +30,7 @@ from ..atomic import atomic_write_text, save_figure
 COLUMNS: tuple[str, ...] = (
     "step", "episodes", "success_rate", "normalized_stage", "ext_return", "int_return", "ep_length",
     "r_int_mean", "dyn_loss", "dyn_updates", "dyn_skipped", "replay_size", "graph_density",
-    "graph_disagreement", "ppo_policy_loss", "ppo_value_loss", "ppo_entropy_loss", "ppo_approx_kl",
+    "graph_disagreement", "r_int_raw_mean", "epsilon", "ppo_policy_loss", "ppo_value_loss", "ppo_entropy_loss", "ppo_approx_kl",
     "ppo_clip_fraction", "rollout_digest", "steps_per_s", "wall_s", "reward_s", "dynamics_s",
 )  # fmt: skip
 TIMING_COLUMNS = frozenset({"steps_per_s", "wall_s", "reward_s", "dynamics_s"})

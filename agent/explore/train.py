@@ -193,8 +193,9 @@ class Run:
         self.spec_dict = spec_to_dict(spec)
         self.learner = DynamicsLearner(spec, config) if config.uses_model else None
         self.venv = IntrinsicRewardVecEnv(
-            self.raw_venv, spec, self.learner, config.intrinsic_coef, onehot=config.policy_obs == "onehot"
-        )
+            self.raw_venv, spec, self.learner, config.intrinsic_coef, onehot=config.policy_obs == "onehot",
+            centre=config.intrinsic_centre,
+        )  # fmt: skip
         self.log = CsvLog(self.out / "progress.csv")
         self.resumed_from: int | None = None
         if payload is None:

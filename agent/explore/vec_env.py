@@ -4,8 +4,10 @@
 keyed by factor name). Per step it flattens s and s' in the spec's factor order (s' is the true last
 observation `infos[i]["terminal_observation"]` when env i is done, since the returned observation is
 then already the reset one), asks the `DynamicsLearner` for one intrinsic reward per env, scales it
-by the coefficient and adds it to the env's reward. Each info gets `r_ext` and `r_int` (the scaled
-part); at an episode's end it also gets `exploration_episode`: extrinsic and intrinsic return,
+by the coefficient and adds it to the env's reward. With `centre` (the default) the reward is first
+centred by a running mean (`rewards.RunningCentre`), so it is never a living bonus that makes success
+(which ends the episode) the worse choice; `step_stats` keep the uncentred mean as `r_int_raw`.
+Each info gets `r_ext` and `r_int` (the scaled, centred part); at an episode's end it also gets `exploration_episode`: extrinsic and intrinsic return,
 length, success (any step's `info["success"]`) and normalized stage (the largest
 `info["normalized_stage"]` of the episode; NaN when the env reports none).
 
@@ -26,6 +28,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from ..spec import FactorSpecLike, SpecView
 from .learner import DynamicsLearner
+from .rewards import RunningCentre
 
 
 class PolicyObservation:
@@ -95,7 +98,8 @@ class IntrinsicRewardVecEnv(VecEnvWrapper):
 
     venv: a VecEnv of factored envs; spec: their factor spec (default: read from env 0's
     `factor_spec`); learner: the run's DynamicsLearner, or None for PPO alone (intrinsic reward
-    exactly 0); coef: intrinsic reward coefficient; onehot: the policy's observation encoding.
+    exactly 0); coef: intrinsic reward coefficient; onehot: the policy's observation encoding;
+    centre: subtract the intrinsic reward's running mean (see the module docstring).
     """
 
     def __init__(
@@ -105,6 +109,7 @@ class IntrinsicRewardVecEnv(VecEnvWrapper):
         learner: DynamicsLearner | None = None,
         coef: float = 1.0,
         onehot: bool = True,
+        centre: bool = True,
     ):
         if spec is None:
             spec = venv.get_attr("factor_spec", indices=[0])[0]
@@ -113,6 +118,7 @@ class IntrinsicRewardVecEnv(VecEnvWrapper):
         self.encoder = PolicyObservation(self.spec, onehot, raw_space)
         super().__init__(venv, observation_space=self.encoder.space)
         self.learner, self.coef = learner, float(coef)
+        self.centre = RunningCentre() if centre else None
         n = self.num_envs
         self._last_flat: np.ndarray | None = None
         self._actions: np.ndarray | None = None
@@ -149,7 +155,8 @@ class IntrinsicRewardVecEnv(VecEnvWrapper):
         r_int = np.zeros(self.num_envs)
         if self.learner is not None and self.learner.started:
             raw, stats = self.learner.reward(self._last_flat, self._actions, true_next)
-            r_int = self.coef * raw
+            stats = {**stats, "r_int_raw": float(np.mean(raw))}
+            r_int = self.coef * (self.centre(raw) if self.centre is not None else raw)
             for k, v in stats.items():
                 self.step_stats[k] = self.step_stats.get(k, 0.0) + v
             self.step_stats["n"] = self.step_stats.get("n", 0.0) + 1
@@ -195,6 +202,7 @@ class IntrinsicRewardVecEnv(VecEnvWrapper):
             "episode": {k: v.copy() for k, v in self._ep.items()},
             "completed": list(self.completed),
             "step_stats": dict(self.step_stats),
+            "centre": None if self.centre is None else self.centre.state_dict(),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -202,3 +210,5 @@ class IntrinsicRewardVecEnv(VecEnvWrapper):
         self._ep = {k: np.asarray(v).copy() for k, v in state["episode"].items()}
         self.completed = list(state["completed"])
         self.step_stats = dict(state["step_stats"])
+        if self.centre is not None and state.get("centre") is not None:
+            self.centre.load_state_dict(state["centre"])
