@@ -5,23 +5,21 @@ import numpy as np
 import pytest
 
 from elden_kitchen.agent.errors import AgentConfigError
-from elden_kitchen.agent.explore.replay import PrioritizedReplay, SumTree
+from elden_kitchen.agent.explore.replay import PrioritizedReplay, SumTrees
 
 
-def test_sum_tree_sums_and_finds_by_cumulative_mass():
-    t = SumTree(5)
-    t.update([0, 1, 2, 3, 4], [1.0, 2.0, 0.0, 3.0, 4.0])
-    assert t.total == pytest.approx(10.0)
-    # intervals: [0,1) -> 0, [1,3) -> 1, slot 2 empty, [3,6) -> 3, [6,10) -> 4
-    assert t.find(np.array([0.0, 0.99, 1.0, 2.99, 3.0, 5.99, 6.0, 9.99])).tolist() == [0, 0, 1, 1, 3, 3, 4, 4]
-    t.update([3, 3], [0.5, 1.0])  # the later duplicate wins
-    assert t.total == pytest.approx(8.0)
+def test_sum_tree_sums_and_later_duplicates_win():
+    t = SumTrees(1, 5)
+    t.update(np.arange(5), [1.0, 2.0, 0.0, 3.0, 4.0])
+    assert t.totals[0] == pytest.approx(10.0)
+    t.update(np.array([[3, 3]]), np.array([[0.5, 1.0]]))  # the later duplicate wins
+    assert t.totals[0] == pytest.approx(8.0)
 
 
 def test_sum_tree_never_samples_a_zero_priority_slot():
-    t = SumTree(7)
+    t = SumTrees(1, 7)
     t.update(np.arange(7), [0.0, 1.0, 0.0, 0.0, 2.0, 0.0, 0.0])
-    draws = t.sample(20_000, np.random.default_rng(0))
+    draws = t.sample(20_000, np.random.default_rng(0))[0]
     assert set(np.unique(draws)) == {1, 4}
     assert np.mean(draws == 4) == pytest.approx(2 / 3, abs=0.01)
 
@@ -35,7 +33,7 @@ def test_replay_samples_proportionally_to_relative_loss_to_the_alpha():
     loss = np.array([0.1, 0.2, 0.4, 3.3])  # raw NLLs: not squashed, so the largest still stands out
     rb.update(np.tile(np.arange(4), (2, 1, 1)), np.tile(loss, (2, 1, 1)))
     rel = loss / loss.mean()  # relative to the tree's running mean loss (first batch: its mean)
-    np.testing.assert_allclose(rb.trees[0][0].get(np.arange(4)), rel**alpha)
+    np.testing.assert_allclose(rb.leaves(0, 0), rel**alpha)
     counts = np.zeros(4)
     for _ in range(2_000):
         idx = rb.sample(16)  # (members, factors, batch)
@@ -71,13 +69,13 @@ def test_a_rare_event_in_one_factor_is_singled_out_for_that_factors_network():
 def test_new_transitions_enter_at_the_maximum_priority_and_old_ones_are_overwritten():
     rb = PrioritizedReplay(1, (), np.int64, capacity=3, n_members=1, alpha=1.0, min_priority=0.05)
     rb.add(np.array([[0.0], [1.0]]), np.array([0, 1]), np.array([[0.0], [1.0]]))
-    np.testing.assert_allclose(rb.trees[0][0].get([0, 1]), [1.0, 1.0])
+    np.testing.assert_allclose(rb.leaves(0, 0)[[0, 1]], [1.0, 1.0])
     rb.update(np.array([[[0, 1]]]), np.array([[[0.0, 0.5]]]))  # loss 0 -> floor 0.05; mean 0.25
-    np.testing.assert_allclose(rb.trees[0][0].get([0, 1]), [0.05, 2.0])
+    np.testing.assert_allclose(rb.leaves(0, 0)[[0, 1]], [0.05, 2.0])
     rb.add(np.array([[2.0], [3.0]]), np.array([0, 1]), np.array([[2.0], [3.0]]))  # wraps onto slot 0
     assert len(rb) == 3 and rb.added == 4
     assert rb.obs[:, 0].tolist() == [3.0, 1.0, 2.0]
-    np.testing.assert_allclose(rb.trees[0][0].get([0, 2]), [2.0, 2.0])  # the largest priority so far
+    np.testing.assert_allclose(rb.leaves(0, 0)[[0, 2]], [2.0, 2.0])  # the largest priority so far
 
 
 def test_replay_state_round_trip_continues_identically():
@@ -96,7 +94,7 @@ def test_replay_state_round_trip_continues_identically():
         loss = rng.random((2, 3, 8))
         a.update(ia, loss)
         b.update(ib, loss)
-    np.testing.assert_array_equal(a.trees[1][2].tree, b.trees[1][2].tree)
+    np.testing.assert_array_equal(a.trees.tree, b.trees.tree)
 
 
 def test_replay_rejects_bad_parameters_with_the_value():
@@ -108,3 +106,15 @@ def test_replay_rejects_bad_parameters_with_the_value():
     rb.add(np.zeros((4, 1)), np.zeros(4, np.int64), np.zeros((4, 1)))
     with pytest.raises(AgentConfigError, match=r"shaped \(members 2, factors 3, batch\)"):
         rb.update(np.zeros((2, 4), np.int64), np.zeros((2, 4)))
+
+
+def test_sum_trees_update_and_sample_each_tree_on_its_own():
+    t = SumTrees(3, 6)
+    t.update(np.arange(6), np.array([[1.0], [2.0], [0.0]]) * np.ones(6))  # tree 2 all zero: fill below
+    t.update(np.array([[0, 1], [2, 3], [4, 5]]), np.array([[5.0, 0.0], [2.0, 2.0], [1.0, 3.0]]))
+    np.testing.assert_allclose(t.totals, [5.0 + 0.0 + 4.0, 12.0, 4.0])
+    draws = t.sample(30_000, np.random.default_rng(0))
+    assert draws.shape == (3, 30_000)
+    assert set(np.unique(draws[2])) == {4, 5}  # zero-priority slots are never drawn
+    assert np.mean(draws[2] == 5) == pytest.approx(0.75, abs=0.01)
+    assert np.mean(draws[0] == 0) == pytest.approx(5 / 9, abs=0.01) and not (draws[0] == 1).any()

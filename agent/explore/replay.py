@@ -25,31 +25,32 @@ import numpy as np
 from ..errors import AgentConfigError
 
 
-class SumTree:
-    """Priorities of `capacity` slots in a binary sum-tree: O(log n) update and sampling, vectorized.
-
-    Leaves live at `tree[size + i]`; every inner node holds the sum of its two children, so the
-    root `tree[1]` is the total.
+class SumTrees:
+    """K sum-trees over the same `capacity` slots in one (K, 2 size) array, so updating or sampling
+    all of them costs one numpy operation per tree level (the replay keeps E x N of them).
     """
 
-    def __init__(self, capacity: int):
-        if capacity < 1:
-            raise AgentConfigError(f"SumTree capacity must be >= 1, got {capacity}")
-        self.capacity = int(capacity)
+    def __init__(self, n_trees: int, capacity: int):
+        if capacity < 1 or n_trees < 1:
+            raise AgentConfigError(f"SumTrees needs n_trees and capacity >= 1, got {n_trees}, {capacity}")
+        self.k, self.capacity = int(n_trees), int(capacity)
         self.size = 1 << max(0, (self.capacity - 1).bit_length())
         self.depth = self.size.bit_length() - 1
-        self.tree = np.zeros(2 * self.size, np.float64)
+        self.tree = np.zeros((self.k, 2 * self.size), np.float64)
+        self._rows = np.arange(self.k)[:, None]
 
     @property
-    def total(self) -> float:
-        return float(self.tree[1])
+    def totals(self) -> np.ndarray:
+        return self.tree[:, 1]
 
-    def get(self, index: Any) -> np.ndarray:
-        return self.tree[self.size + np.asarray(index, np.int64)]
+    def leaves(self, n: int) -> np.ndarray:
+        """(K, n) the first n slots' priorities (a view)."""
+        return self.tree[:, self.size : self.size + n]
 
-    def update(self, index: Any, priority: Any) -> None:
-        """Set the priorities of slots `index` (later duplicates win) and refresh their ancestors."""
-        idx = np.atleast_1d(np.asarray(index, np.int64))
+    def update(self, index: np.ndarray, priority: np.ndarray) -> None:
+        """Tree k's slots index[k] (K, B) get priority[k] (K, B) (broadcast); ancestors refreshed."""
+        idx = np.asarray(index, np.int64)
+        idx = np.broadcast_to(idx, (self.k, idx.shape[-1])) if idx.ndim == 1 else idx
         p = np.broadcast_to(np.asarray(priority, np.float64), idx.shape)
         if idx.size == 0:
             return
@@ -60,36 +61,33 @@ class SumTree:
         if not np.isfinite(p).all() or (p < 0).any():
             raise AgentConfigError("priorities must be finite and >= 0")
         node = idx + self.size
-        self.tree[node] = p
+        self.tree[self._rows, node] = p
         for _ in range(self.depth):
-            node = np.unique(node >> 1)
-            self.tree[node] = self.tree[2 * node] + self.tree[2 * node + 1]
+            node = node >> 1
+            self.tree[self._rows, node] = (
+                self.tree[self._rows, 2 * node] + self.tree[self._rows, 2 * node + 1]
+            )
 
-    def find(self, mass: np.ndarray) -> np.ndarray:
-        """The slot whose cumulative-priority interval holds each value of `mass` in [0, total)."""
-        u = np.asarray(mass, np.float64).copy()
+    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """(K, n) slots, row k drawn from tree k proportionally to priority (stratified)."""
+        total = self.totals
+        if (total <= 0).any():
+            raise AgentConfigError("cannot sample from a sum-tree whose priorities are all 0")
+        u = (np.arange(n) + rng.random((self.k, n))) * (total[:, None] / n)
+        u = np.minimum(u, np.nextafter(total, 0)[:, None])
+        mass = u.copy()
         node = np.ones(u.shape, np.int64)
         for _ in range(self.depth):
             left = 2 * node
-            lv = self.tree[left]
-            right = u >= lv
-            u = np.where(right, u - lv, u)
+            lv = self.tree[self._rows, left]
+            right = mass >= lv
+            mass = np.where(right, mass - lv, mass)
             node = np.where(right, left + 1, left)
-        # Float round-off can step onto an empty leaf at the far right; clamp into the filled range.
-        return np.minimum(node - self.size, self.capacity - 1)
-
-    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        """n slots drawn proportionally to priority (stratified: one draw per 1/n of the mass)."""
-        total = self.total
-        if total <= 0:
-            raise AgentConfigError("cannot sample from a sum-tree whose priorities are all 0")
-        u = (np.arange(n) + rng.random(n)) * (total / n)
-        out = self.find(np.minimum(u, np.nextafter(total, 0)))
-        # A zero-priority slot can only be hit through round-off; redraw those by the exact cumsum.
-        bad = self.get(out) <= 0
-        if bad.any():
-            leaves = self.tree[self.size : self.size + self.capacity]
-            out[bad] = np.searchsorted(np.cumsum(leaves), u[bad], side="right").clip(0, self.capacity - 1)
+        out = np.minimum(node - self.size, self.capacity - 1)
+        bad = self.tree[self._rows, out + self.size] <= 0  # round-off onto an empty slot: redraw exactly
+        for k in np.flatnonzero(bad.any(1)):
+            cum = np.cumsum(self.tree[k, self.size : self.size + self.capacity])
+            out[k, bad[k]] = np.searchsorted(cum, u[k, bad[k]], side="right").clip(0, self.capacity - 1)
         return out
 
 
@@ -131,7 +129,7 @@ class PrioritizedReplay:
         self.obs = np.zeros((capacity, obs_dim), np.float32)
         self.next_obs = np.zeros((capacity, obs_dim), np.float32)
         self.action = np.zeros((capacity, *action_shape), action_dtype)
-        self.trees = [[SumTree(capacity) for _ in range(n_factors)] for _ in range(n_members)]
+        self.trees = SumTrees(n_members * n_factors, capacity)  # tree (e, j) is row e * n_factors + j
         self.max_priority = np.ones((n_members, n_factors), np.float64)
         self.scale = np.full((n_members, n_factors), np.nan)
         self.rng = np.random.default_rng(seed)
@@ -147,9 +145,7 @@ class PrioritizedReplay:
         n = len(obs)
         idx = (self.pos + np.arange(n)) % self.capacity
         self.obs[idx], self.action[idx], self.next_obs[idx] = obs, action, next_obs
-        for e in range(self.n_members):
-            for j in range(self.n_factors):
-                self.trees[e][j].update(idx, self.max_priority[e, j])
+        self.trees.update(idx, self.max_priority.reshape(-1, 1))
         self.added += n
         self.full = self.full or self.pos + n >= self.capacity
         self.pos = int((self.pos + n) % self.capacity)
@@ -158,13 +154,16 @@ class PrioritizedReplay:
         """Indices (E, F, batch_size): the batch of member e's factor-j network from tree (e, j)."""
         if len(self) == 0:
             raise AgentConfigError("the replay buffer is empty")
-        return np.stack([np.stack([t.sample(batch_size, self.rng) for t in row]) for row in self.trees])
+        return self.trees.sample(batch_size, self.rng).reshape(self.n_members, self.n_factors, batch_size)
 
     def probabilities(self, member: int = 0, factor: int = 0) -> np.ndarray:
         """(len,) the probability that one draw of tree (member, factor) picks each stored transition."""
-        t = self.trees[member][factor]
-        leaves = t.tree[t.size : t.size + len(self)]
+        leaves = self.leaves(member, factor)
         return leaves / leaves.sum()
+
+    def leaves(self, member: int = 0, factor: int = 0) -> np.ndarray:
+        """(len,) the stored priorities of tree (member, factor)."""
+        return self.trees.leaves(len(self))[member * self.n_factors + factor].copy()
 
     def priority(self, loss: np.ndarray, scale: Any = 1.0) -> np.ndarray:
         """Stored priority for per-sample losses [nats] relative to `scale` (broadcast)."""
@@ -184,14 +183,13 @@ class PrioritizedReplay:
         d = self.scale_decay
         self.scale = np.where(np.isnan(self.scale), batch_mean, d * self.scale + (1 - d) * batch_mean)
         p = self.priority(loss, self.scale[..., None])
-        for e in range(self.n_members):
-            for j in range(self.n_factors):
-                self.trees[e][j].update(index[e, j], p[e, j])
+        k, b = self.n_members * self.n_factors, index.shape[-1]
+        self.trees.update(index.reshape(k, b), p.reshape(k, b))
         self.max_priority = np.maximum(self.max_priority, p.max(-1))
 
     def state_dict(self) -> dict[str, Any]:
         n = len(self)
-        leaves = np.stack([np.stack([t.tree[t.size : t.size + n] for t in row]) for row in self.trees])
+        leaves = self.trees.leaves(n).reshape(self.n_members, self.n_factors, n).copy()
         return {
             "obs": self.obs[:n].copy(), "action": self.action[:n].copy(), "next_obs": self.next_obs[:n].copy(),
             "leaves": leaves, "max_priority": self.max_priority.copy(), "scale": self.scale.copy(),
@@ -209,10 +207,9 @@ class PrioritizedReplay:
                 f"{self.n_members} x {self.n_factors} (members x factors)"
             )
         self.obs[:n], self.action[:n], self.next_obs[:n] = state["obs"], state["action"], state["next_obs"]
-        for row, row_leaves in zip(self.trees, leaves):
-            for tree, lv in zip(row, row_leaves):
-                tree.tree[:] = 0.0
-                tree.update(np.arange(n), lv)
+        self.trees.tree[:] = 0.0
+        k = self.n_members * self.n_factors
+        self.trees.update(np.broadcast_to(np.arange(n), (k, n)), leaves.reshape(k, n))
         self.max_priority = np.asarray(state["max_priority"], np.float64).copy()
         self.scale = np.asarray(state["scale"], np.float64).copy()
         self.rng.bit_generator.state = state["rng"]

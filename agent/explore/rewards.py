@@ -53,10 +53,11 @@ class DensityThreshold:
     only the model's own scores: no ground truth.
 
     The batch quantile is smoothed in log space (scores span decades) with a half-life of `half_life`
-    transitions, each transition weighing the same however rewards are batched; the first batch sets it.
+    transitions, each transition weighing the same however rewards are batched; the first batch sets
+    it. Short, as the scale moves fast early: a lagging threshold gave density 0.41 for a 0.1 target.
     """
 
-    def __init__(self, target: float, half_life: float = 2_000.0, start: float | None = None):
+    def __init__(self, target: float, half_life: float = 200.0, start: float | None = None):
         if not 0.0 < target < 1.0:
             raise ValueError(f"target density must lie in (0, 1), got {target}")
         if not half_life > 0:
@@ -165,10 +166,12 @@ class RunningCentre:
 
     The mean is exponential with a half-life of `half_life` transitions, each transition weighing the
     same whether rewards come one vector step or one rollout at a time; it is updated with a batch
-    before the batch is centred (the first batch sets it).
+    before the batch is centred (the first batch sets it). The half-life is short because the reward
+    drifts fast while the model learns (Thawing: 0.09 -> 0.145 per step within 800 transitions); an
+    exponential mean lags a trend by about slope x half_life / ln 2, and that lag is a living bonus.
     """
 
-    def __init__(self, half_life: float = 2_000.0):
+    def __init__(self, half_life: float = 100.0):
         if not half_life > 0:
             raise ValueError(f"half_life must be > 0 transitions, got {half_life}")
         self.decay = 0.5 ** (1.0 / float(half_life))  # per transition
