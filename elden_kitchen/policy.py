@@ -10,6 +10,9 @@ Because every decision is re-derived from the state, a failed skill is simply fo
 next one: a slipped grasp is retried, a dropped object is picked up again, a pot knocked off the
 burner is put back. A GRASP that failed twice at the same place is preceded by a fresh MOVE_TO.
 The meatball is never brought to the pot before the butter has melted (it would overcook).
+
+Every rung of the task ladder (`elden_kitchen.task.TASKS`) is a prefix of this chain, so the same
+decisions solve each rung; with `task=` the policy waits once that rung's goal holds.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ from .kitchen_skills import (
     skills_for,
 )
 from .sim import KitchenSim
+from .task import check_task, task_success
 
 WAIT = DROP
 """The skill the policy waits with: DROP with an empty, open hand only dwells."""
@@ -43,9 +47,10 @@ class ScriptedPolicy:
     """The oracle for one `KitchenSim`. `policy(obs)` returns the next skill index (obs is ignored:
     the policy reads the simulation it was built on). Call `reset()` at the start of each episode."""
 
-    def __init__(self, sim: KitchenSim, skills: KitchenSkills | None = None):
+    def __init__(self, sim: KitchenSim, skills: KitchenSkills | None = None, task: str = "full"):
         self.sim = sim
         self.skills = skills if skills is not None else skills_for(sim)
+        self.task = check_task(task)
         self.reset()
 
     def reset(self) -> None:
@@ -65,7 +70,7 @@ class ScriptedPolicy:
         sim, ks = self.sim, self.skills
         pred, state = sim.predicates, sim.state
         held = ks.held()
-        if pred.success or pred.failed:
+        if pred.success or pred.failed or task_success(pred, self.task):
             return WAIT
         if not state.butter_melted:
             if held == "meatball":
@@ -135,9 +140,9 @@ class ScriptedPolicy:
         return TOGGLE if near else MOVE_TO_SWITCH
 
 
-def scripted_policy(sim: KitchenSim) -> ScriptedPolicy:
-    """The scripted oracle bound to `sim`."""
-    return ScriptedPolicy(sim)
+def scripted_policy(sim: KitchenSim, task: str = "full") -> ScriptedPolicy:
+    """The scripted oracle bound to `sim`, for the rung `task`."""
+    return ScriptedPolicy(sim, task=task)
 
 
 __all__ = ["WAIT", "ScriptedPolicy", "scripted_policy"]

@@ -2,6 +2,10 @@
 
 `evaluate(state, facts)` reads the cooking state and the physics facts and returns `Predicates`; the
 reward, termination, `info["stages"]` and the normalized-stage metric read them and nothing else.
+
+The task ladder (`TASKS`, Kitchen-v0's `task=` argument): nested goals on the same scene, each rung
+the chain of stages up to its own (`task_success`), so a lower rung is a prefix of every higher one
+and of the seed's full task, the default.
 """
 
 from __future__ import annotations
@@ -9,6 +13,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 from .cooking import Facts, KitchenState, MeatballStatus
+from .errors import ConfigError
 
 STAGES: tuple[str, ...] = (
     "butter_in_pot",
@@ -112,3 +117,47 @@ def normalized_stage(pred: Predicates) -> float:
 def sparse_reward(pred: Predicates) -> float:
     """1 on success, else 0 (the seed's sparse reward)."""
     return 1.0 if pred.success else 0.0
+
+
+TASKS: tuple[str, ...] = (
+    "butter_in_pot",
+    "pot_on_stove",
+    "stove_on",
+    "butter_melted",
+    "meatball_in_pot",
+    "meatball_cooked",
+    "full",
+)
+"""The task ladder, lowest rung first. Rung k (1-based) succeeds when stages 1..k of `STAGES` are
+all satisfied (`stage_level >= k`); `full` is rung 7, the seed's task (`Predicates.success`)."""
+
+TASK_GOALS: dict[str, str] = {
+    "butter_in_pot": "the butter rests in the pot",
+    "pot_on_stove": "the butter is in the pot and the pot rests on the burner",
+    "stove_on": "the butter is in the pot, the pot on the burner, and the stove on",
+    "butter_melted": "the butter has melted in the pot on the burning stove",
+    "meatball_in_pot": "the butter has melted and the meatball rests in the pot",
+    "meatball_cooked": "the butter has melted and the meatball, in the pot, is cooked",
+    "full": "the meatball is in the pot, cooked, and the stove is off (the seed's task)",
+}
+"""Each rung's success predicate in words (the env docstring's table)."""
+
+
+def check_task(task: str) -> str:
+    """`task` if it names a rung; else a `ConfigError` that lists the valid ones."""
+    if task not in TASKS:
+        raise ConfigError(f"unknown task {task!r}; valid tasks, lowest rung first: {', '.join(TASKS)}")
+    return task
+
+
+def task_rung(task: str) -> int:
+    """The rung's number, 1 (butter_in_pot) to 7 (full)."""
+    return TASKS.index(check_task(task)) + 1
+
+
+def task_success(pred: Predicates, task: str = "full") -> bool:
+    """Whether `task`'s goal holds: every stage up to its rung is satisfied."""
+    rung = task_rung(task)
+    if rung == len(TASKS):
+        return pred.success
+    return stage_level(pred) >= rung

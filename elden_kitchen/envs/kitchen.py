@@ -17,7 +17,7 @@ from ..layout import LayoutParams
 from ..observation import FACTORS, POS_RANGE, kitchen_factor_spec, observe
 from ..scene import COUNTER_TOP_Z
 from ..sim import KitchenSim
-from ..task import STAGES, Predicates, normalized_stage
+from ..task import STAGES, Predicates, check_task, normalized_stage, task_success
 
 _RENDER_CAMERAS = ("overview", "front", "stove/stove_close")
 LABELS = ("rules", "counterfactual")
@@ -45,6 +45,8 @@ class KitchenEnvConfig:
         `info["local_dependencies_rules"]`)
     render_size: (height, width) of `render()` frames [px]
     render_camera: camera of `render()`: "overview", "front" or "stove/stove_close"
+    task: the rung of the task ladder whose goal pays and ends the episode (`elden_kitchen.task.TASKS`);
+        "full", the seed's task, by default
     """
 
     cooking: CookingParams | None = None
@@ -54,6 +56,7 @@ class KitchenEnvConfig:
     labels: str = "rules"
     render_size: tuple[int, int] = (240, 320)
     render_camera: str = "overview"
+    task: str = "full"
 
     def __post_init__(self) -> None:
         if not isinstance(self.labels, str) or self.labels not in LABELS:
@@ -61,6 +64,7 @@ class KitchenEnvConfig:
                 f"labels must be 'rules' (the fast default) or 'counterfactual' (re-simulated "
                 f"interventions, ~30x a step's cost), got {self.labels!r}"
             )
+        check_task(self.task)
         for name, cls in (("cooking", CookingParams), ("layout", LayoutParams)):
             v = getattr(self, name)
             if isinstance(v, dict):  # the fields as a dict: build the params (a frozen field, hence setattr)
@@ -161,7 +165,7 @@ class _KitchenBase(gym.Env):
     def _info(
         self, pred: Predicates, deps: np.ndarray, obs_before: np.ndarray, obs_after: np.ndarray
     ) -> dict:
-        success = bool(pred.success)
+        success = bool(task_success(pred, self.config.task))
         info: dict[str, Any] = {
             "stages": pred.stages(),
             "normalized_stage": float(normalized_stage(pred)),
@@ -288,8 +292,28 @@ class KitchenEnv(_KitchenBase):
     (names, slices, units, kinds, class counts).
 
     ## Reward
-    Sparse: 1 on the step that reaches success (meatball in the pot, cooked, stove off), else 0.
-    `info["reward_terms"]` holds the terms; the reward is their sum.
+    Sparse: 1 on the step that reaches success (the task's goal; by default meatball in the pot,
+    cooked, stove off), else 0. `info["reward_terms"]` holds the terms; the reward is their sum.
+
+    ## Tasks: `task=`, a ladder of nested goals
+    Same scene, actions, factors, observation and ground truth for every rung; only what counts as
+    success (reward 1, episode terminated) differs. Rung k succeeds when the first k stages of
+    `elden_kitchen.task.STAGES` all hold (`task.task_success`), so each rung is a prefix of the next.
+    Scripted length: skills the scripted policy (`make_scripted_policy()`) takes to reach the goal,
+    the same on seeds 0-9 (one full-task episode per seed, the first step each goal holds).
+
+    | task            | success when                                                     | scripted length |
+    |-----------------|------------------------------------------------------------------|-----------------|
+    | butter_in_pot   | the butter rests in the pot                                      | 4               |
+    | pot_on_stove    | ... and the pot rests on the burner                              | 8               |
+    | stove_on        | ... and the stove is on                                          | 10              |
+    | butter_melted   | the butter has melted (in the pot, on the burning stove)         | 20              |
+    | meatball_in_pot | the butter has melted and the meatball rests in the pot          | 24              |
+    | meatball_cooked | ... and the meatball, in the pot, is cooked                      | 34              |
+    | full (default)  | the meatball is in the pot, cooked, and the stove is off (the seed's task) | 36    |
+
+    `info["normalized_stage"]` and `info["stages"]` stay those of the full chain on every rung, so
+    stages are comparable across rungs. An unknown task raises `ConfigError` listing the valid ones.
 
     ## Starting state
     `reset(seed=s)` draws a collision-free, reachable layout from the seeded generator (the same seed
@@ -340,14 +364,14 @@ class KitchenEnv(_KitchenBase):
 
     ## Arguments
     See `KitchenEnvConfig`: `cooking`, `layout`, `end_on_failure`, `variable_level`, `labels`
-    ("rules" or "counterfactual"), `render_size`, `render_camera`; and `render_mode=None | "rgb_array"`.
-    Unknown keywords, and values of the wrong
-    type (`cooking`/`layout` take their params dataclass or a dict of its fields, the flags real bools,
+    ("rules" or "counterfactual"), `render_size`, `render_camera`, `task`; and
+    `render_mode=None | "rgb_array"`. Unknown keywords (and an unknown task), and values of the wrong type (`cooking`/`layout` take their params dataclass or a dict of its fields, the flags real bools,
     `render_size` two whole pixel counts), raise `ConfigError` naming what is valid. Invalid actions
     (outside [0, 8], non-integer, NaN) raise `InvalidActionError`.
 
     ## Version history
     - v0: first release.
+    - v0, task ladder: the `task` argument (above); its default, `full`, is the first release's task.
     - v0, hardening revision: an object off the counter ends the episode (terminated, `failure`,
       `objects_off_counter`); an object out of the room is a physics error (it used to run on, clipped);
       `reset(options=...)` rejects options instead of ignoring them. The id was kept: no episode that
@@ -371,12 +395,28 @@ class KitchenEnv(_KitchenBase):
 
             self._labeller = CounterfactualLabeller(self.sim, self.skills, self.factor_spec, self.n_actions)
 
+    policy_flag_names: tuple[str, ...] = (
+        "holds_butter", "holds_meatball", "holds_pot", "touches_butter", "touches_meatball", "touches_pot",
+    )  # fmt: skip
+    """What `policy_flags` reports, in order (for the policy's input, never the dynamics model's)."""
+
+    def policy_flags(self) -> np.ndarray:
+        """(6,) float32 0/1: the object both pads hold, and the objects either pad touches, now."""
+        from ..kitchen_skills import GRASPABLE
+        from ..skills.contact import contact_pairs, pads_touching
+
+        pairs = contact_pairs(self.sim.data)
+        held = self.skills.held()
+        pads = self.skills.controller.pads
+        touch = [any(pads_touching(pairs, pads, self.skills.objects[n].geoms)) for n in GRASPABLE]
+        return np.asarray([held == n for n in GRASPABLE] + touch, np.float32)
+
     def make_scripted_policy(self):
         """The oracle (`elden_kitchen.policy.ScriptedPolicy`) bound to this env's simulation:
         `policy(obs) -> skill index`; call `policy.reset()` after each `env.reset()`."""
         from ..policy import ScriptedPolicy
 
-        return ScriptedPolicy(self.sim, self.skills)
+        return ScriptedPolicy(self.sim, self.skills, task=self.config.task)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         self._reset_sim(seed, options)
@@ -462,7 +502,7 @@ class KitchenEnv(_KitchenBase):
         if error is not None:
             return error
         lost = bool(info["objects_off_counter"])
-        terminated = bool(pred.success or lost or (self.config.end_on_failure and pred.failed))
+        terminated = bool(info["success"] or lost or (self.config.end_on_failure and pred.failed))
         self._last_obs = obs
         return obs, reward, terminated, False, info
 
@@ -488,10 +528,11 @@ class KitchenLowLevelEnv(_KitchenBase):
     have shape (4,) exactly (a (2, 2) array is refused, not reshaped) and be numbers.
 
     ## Arguments
-    Those of Kitchen-v0 plus `max_speed` (default 0.25 m/s).
+    Those of Kitchen-v0 (`task` included: the same ladder) plus `max_speed` (default 0.25 m/s).
 
     ## Version history
     - v0: first release.
+    - v0, task ladder: `task` (as Kitchen-v0's).
     - v0, hardening revision: as Kitchen-v0's; wrong-shaped or non-numeric actions raise
       `InvalidActionError` (a (2, 2) action used to be flattened and run).
     """
@@ -570,6 +611,6 @@ class KitchenLowLevelEnv(_KitchenBase):
         if error is not None:
             return error
         lost = bool(info["objects_off_counter"])
-        terminated = bool(pred.success or lost or (self.config.end_on_failure and pred.failed))
+        terminated = bool(info["success"] or lost or (self.config.end_on_failure and pred.failed))
         self._last_obs = obs
         return obs, reward, terminated, False, info
