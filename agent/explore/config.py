@@ -12,6 +12,7 @@ metadata. Defaults follow the seed's Table 4 where they fit a 2-core CPU; where 
 | `warmup_steps` | 2 000 | 20 000 | scaled with the budget: about 5 % of a 40k-step run |
 | `threshold` | `density`: ε follows the scores so that the graph keeps `target_density` of its off-diagonal entries | fixed ε = 3e-4 | the score's scale drifts ~25x while the model trains (science audit, §1 row 4), so no fixed ε is right for long; the rule reads only the model's own scores, never ground truth |
 | `categorical_output` | `prob` | the loss | our graph differentiates the prediction (`agent/graph.py`), not the loss; with log p, classes the model rules out give spurious scores of ~5 against 0.03-0.16 for true edges (audit §2.2) |
+| `policy_obs` | `features`: normalized, hand-relative positions, held/touched flags, time | the same (the original's policy keys) | raw world coordinates hide "the hand is at X" in 2 cm of a 3.5 m range |
 | `intrinsic_centre` | on | off | success ends the episode; an uncentred bonus above 1 - gamma per step makes success the worse choice (`rewards.RunningCentre`) |
 
 Everything else is Table 4 (lr 1e-4, batch 32, clip 0.1, tanh [128, 128], GAE 0.98, intrinsic
@@ -80,9 +81,13 @@ class TrainConfig:
     net_arch: tuple[int, ...] = field(
         default=(128, 128), metadata=_help("hidden widths of the policy and value MLPs (tanh)")
     )
-    policy_obs: Literal["onehot", "raw"] = field(
-        default="onehot",
-        metadata=_help("policy input: categorical variables one-hot (onehot) or as class indices (raw)"),
+    policy_obs: Literal["features", "onehot", "raw"] = field(
+        default="features",
+        metadata=_help(
+            "policy input: features (normalized factors, positions relative to the hand, held/touched "
+            "flags, episode time; see explore/policy_obs.py), onehot (factors as they are, categorical "
+            "one-hot) or raw (class indices)"
+        ),
     )
 
     # --- intrinsic reward and the online dynamics model ---------------------------------------
@@ -171,8 +176,10 @@ class TrainConfig:
             raise AgentConfigError(f"graph_score: {e}") from None
         if self.method not in METHODS:
             raise AgentConfigError(f"unknown method {self.method!r}; valid methods: {', '.join(METHODS)}")
-        if self.policy_obs not in ("onehot", "raw"):
-            raise AgentConfigError(f"policy_obs must be 'onehot' or 'raw', got {self.policy_obs!r}")
+        if self.policy_obs not in ("features", "onehot", "raw"):
+            raise AgentConfigError(
+                f"policy_obs must be 'features', 'onehot' or 'raw', got {self.policy_obs!r}"
+            )
         if self.threshold not in ("density", "fixed"):
             raise AgentConfigError(f"threshold must be 'density' or 'fixed', got {self.threshold!r}")
         if self.categorical_output not in ("prob", "log_prob", "sqrt_prob"):

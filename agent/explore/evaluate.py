@@ -64,7 +64,7 @@ def evaluate(
     def act(obs: Any) -> Any:
         return trained.act(obs, deterministic=deterministic)
 
-    return _run_episodes(trained.env, trained.method, trained.step, act, episodes, seed)
+    return _run_episodes(trained.env, trained.method, trained.step, act, episodes, seed, trained.wrap_env)
 
 
 def evaluate_random(
@@ -83,9 +83,17 @@ def evaluate_random(
 
 
 def _run_episodes(
-    env_id: str, method: str, step: int, act: Callable[[Any], Any], episodes: int, seed: int
+    env_id: str,
+    method: str,
+    step: int,
+    act: Callable[[Any], Any],
+    episodes: int,
+    seed: int,
+    wrap: Callable[[Any], Any] | None = None,
 ) -> Evaluation:
     env = make_env(env_id)
+    if wrap is not None:  # the env as the policy saw it (TrainedPolicy.wrap_env)
+        env = wrap(env)
     rows: list[dict[str, float]] = []
     reached: dict[str, int] = {}
     try:

@@ -28,6 +28,7 @@ from ..errors import AgentConfigError
 from ..spec import SpecView
 from .checkpoint import load_checkpoint
 from .config import TrainConfig
+from .policy_obs import PolicyExtras, PolicyFeatures, extras_of
 from .ppo_file import load_ppo
 from .vec_env import PolicyObservation
 
@@ -35,14 +36,18 @@ CHECKPOINT, POLICY, CONFIG = "checkpoint.pt", "policy.zip", "config.json"
 
 
 def policy_observation(
-    config: TrainConfig, spec: SpecView, raw_space: spaces.Dict | None = None
-) -> PolicyObservation:
+    config: TrainConfig, spec: Any, raw_space: spaces.Dict | None = None
+) -> PolicyObservation | PolicyFeatures:
     """The policy's encoding of a factored observation, as the run `config` trained it
-    (`raw_space`: the env's observation space, which the "raw" encoding passes through).
+    (`raw_space`: the env's observation space, which the "raw" encoding passes through; for
+    "features", the space of the env wrapped in `policy_obs.PolicyExtras`, whose extra keys it
+    reads, and `spec` the env's own factor spec, whose declared bounds it normalizes by).
 
     Every reader of a trained policy goes through here; a new encoding is one more case here
     (and the same choice in training's wrapper)."""
-    return PolicyObservation(spec, onehot=config.policy_obs == "onehot", raw_space=raw_space)
+    if config.policy_obs == "features":
+        return PolicyFeatures(spec, extras_of(raw_space) if raw_space is not None else {})
+    return PolicyObservation(SpecView.of(spec), onehot=config.policy_obs == "onehot", raw_space=raw_space)
 
 
 @dataclass(frozen=True)
@@ -55,7 +60,7 @@ class TrainedPolicy:
     config: TrainConfig
     spec: SpecView
     model: PPO
-    encoder: PolicyObservation
+    encoder: PolicyObservation | PolicyFeatures
     step: int
 
     @property
@@ -67,8 +72,14 @@ class TrainedPolicy:
     def method(self) -> str:
         return self.config.method
 
+    def wrap_env(self, env: Any) -> Any:
+        """The env as the policy saw it in training: wrapped in `PolicyExtras` (episode time, the env's
+        held/touched flags) for a `features` policy, else unchanged. Run the policy on this env."""
+        return PolicyExtras(env) if self.config.policy_obs == "features" else env
+
     def act(self, obs: Mapping[str, Any], deterministic: bool = False) -> Any:
-        """The action for one observation of the env (a Dict keyed by factor name)."""
+        """The action for one observation of the env (a Dict keyed by factor name; of the env
+        `wrap_env` gives, for a `features` policy)."""
         try:
             encoded = self.encoder.single(obs)
         except KeyError as e:
@@ -113,13 +124,14 @@ def load_policy(path: str | Path) -> TrainedPolicy:
     else:
         config = _config_beside(p)
         source = p
-    spec, raw_space, action_space = _env_spaces(config.env)
+    full_spec, raw_space, action_space = _env_spaces(config.env, config.policy_obs == "features")
+    spec = SpecView.of(full_spec)
     if p.suffix == ".pt" and SpecView.from_dict(payload["spec"]) != spec:
         raise AgentConfigError(
             f"{p}: the checkpoint's factor spec differs from env {config.env}'s; the env changed since "
             "the run was trained"
         )
-    encoder = policy_observation(config, spec, raw_space)
+    encoder = policy_observation(config, full_spec, raw_space)
     model = load_ppo(source, config, encoder.space, action_space)
     return TrainedPolicy(p, config, spec, model, encoder, int(model.num_timesteps))
 
@@ -137,8 +149,9 @@ def _config_beside(policy: Path) -> TrainConfig:
         raise AgentConfigError(f"{cfg}: not a run config written by `train` ({e})") from e
 
 
-def _env_spaces(env_id: str) -> tuple[SpecView, Any, Any]:
-    """(factor spec, observation space, action space) of the run's env."""
+def _env_spaces(env_id: str, extras: bool = False) -> tuple[Any, Any, Any]:
+    """(factor spec, observation space, action space) of the run's env; with `extras`, the space of
+    the env wrapped in `PolicyExtras` (a `features` policy's)."""
     from ..collect import make_env
 
     env = make_env(env_id)
@@ -146,7 +159,8 @@ def _env_spaces(env_id: str) -> tuple[SpecView, Any, Any]:
         spec = getattr(env.unwrapped, "factor_spec", None)
         if spec is None:
             raise AgentConfigError(f"env {env_id!r} has no factor_spec; it cannot be a `train` run's env")
-        return SpecView.of(spec), env.observation_space, env.action_space
+        space = PolicyExtras(env).observation_space if extras else env.observation_space
+        return spec, space, env.action_space
     finally:
         env.close()
 

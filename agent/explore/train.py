@@ -60,6 +60,7 @@ from .callback import DynamicsCallback, RolloutHook
 from .checkpoint import capture_rng, load_checkpoint, restore_rng, save_checkpoint
 from .config import TrainConfig
 from .learner import DynamicsLearner
+from .policy_obs import PolicyExtras, PolicyFeatures, extras_of
 from .ppo_file import load_ppo, ppo_state
 from .runlog import CsvLog, plot_run
 from .vec_env import IntrinsicRewardVecEnv
@@ -96,7 +97,8 @@ def make_venv(config: TrainConfig) -> DummyVecEnv:
     """config.n_envs envs in a DummyVecEnv, each wrapped in SB3's Monitor (extrinsic episode stats)."""
 
     def factory() -> Any:
-        return Monitor(make_env(config.env))
+        env = make_env(config.env)
+        return Monitor(PolicyExtras(env) if config.policy_obs == "features" else env)
 
     venv = DummyVecEnv([factory] * config.n_envs)
     base = venv.envs[0].unwrapped
@@ -192,9 +194,12 @@ class Run:
         self.spec = SpecView.of(spec)
         self.spec_dict = spec_to_dict(spec)
         self.learner = DynamicsLearner(spec, config) if config.uses_model else None
+        encoder = None
+        if config.policy_obs == "features":
+            encoder = PolicyFeatures(spec, extras_of(self.raw_venv.observation_space))
         self.venv = IntrinsicRewardVecEnv(
             self.raw_venv, spec, self.learner, config.intrinsic_coef, onehot=config.policy_obs == "onehot",
-            centre=config.intrinsic_centre,
+            centre=config.intrinsic_centre, encoder=encoder,
         )  # fmt: skip
         self.log = CsvLog(self.out / "progress.csv")
         self.resumed_from: int | None = None

@@ -11,7 +11,8 @@ Each info gets `r_ext` and `r_int` (the scaled, centred part); at an episode's e
 length, success (any step's `info["success"]`) and normalized stage (the largest
 `info["normalized_stage"]` of the episode; NaN when the env reports none).
 
-The policy sees `PolicyObservation`'s encoding: one float32 Box per factor, categorical variables
+The policy sees the encoder's view: `policy_obs.PolicyFeatures` (the training default), or
+`PolicyObservation`'s encoding: one float32 Box per factor, categorical variables
 one-hot (so SB3's MultiInputPolicy reads classes, not class indices as magnitudes), continuous
 variables as they are. The terminal observation in `infos` is encoded the same way, as SB3 bootstraps
 time-outs from it.
@@ -99,7 +100,8 @@ class IntrinsicRewardVecEnv(VecEnvWrapper):
     venv: a VecEnv of factored envs; spec: their factor spec (default: read from env 0's
     `factor_spec`); learner: the run's DynamicsLearner, or None for PPO alone (intrinsic reward
     exactly 0); coef: intrinsic reward coefficient; onehot: the policy's observation encoding;
-    centre: subtract the intrinsic reward's running mean (see the module docstring).
+    centre: subtract the intrinsic reward's running mean (see the module docstring); encoder: the
+    policy's observation encoder in place of `PolicyObservation` (e.g. `policy_obs.PolicyFeatures`).
     """
 
     def __init__(
@@ -110,12 +112,13 @@ class IntrinsicRewardVecEnv(VecEnvWrapper):
         coef: float = 1.0,
         onehot: bool = True,
         centre: bool = True,
+        encoder: Any = None,
     ):
         if spec is None:
             spec = venv.get_attr("factor_spec", indices=[0])[0]
         self.spec = SpecView.of(spec)
         raw_space = venv.observation_space if isinstance(venv.observation_space, spaces.Dict) else None
-        self.encoder = PolicyObservation(self.spec, onehot, raw_space)
+        self.encoder = encoder or PolicyObservation(self.spec, onehot, raw_space)
         super().__init__(venv, observation_space=self.encoder.space)
         self.learner, self.coef = learner, float(coef)
         self.centre = RunningCentre() if centre else None

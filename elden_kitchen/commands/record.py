@@ -222,6 +222,7 @@ def run(cfg: Config) -> int:
         policy = _RandomPolicy(env, cfg.seed)
     else:
         policy = _TrainedPolicy(cfg.policy)
+        env = policy.trained.wrap_env(env)  # a `features` policy reads the episode time and flags
     scorer = _scorer(cfg.dynamics, base.factor_spec) if cfg.dynamics else None
     # Every input is valid: write to a temp file beside the output, replace the output at the end.
     # rerun creates the file (so it gets the umask's mode); the name only has to be unused.

@@ -306,6 +306,20 @@ class GridWorldEnv(gym.Env[dict[str, np.ndarray], np.int64]):
         self._draw(canvas, StateView(self._values, self._slot))
         return canvas.finish()
 
+    # --- the policy's flags (agent.explore.policy_obs reads them; the dynamics model does not) -----
+    @property
+    def policy_flag_names(self) -> tuple[str, ...]:
+        """`holds_<item>` for each item, then `faces_<entity>` for each item and static entity."""
+        return tuple(f"holds_{i}" for i in self.ITEMS) + tuple(
+            f"faces_{e}" for e in (*self.ITEMS, *self.STATICS)
+        )
+
+    def policy_flags(self) -> np.ndarray:
+        """(len(policy_flag_names),) float32 0/1 of the current state, in `policy_flag_names` order."""
+        s = StateView(self._values, self._slot)
+        flags = [s.holds(i) for i in self.ITEMS] + [s.faces(e) for e in (*self.ITEMS, *self.STATICS)]
+        return np.asarray(flags, np.float32)
+
     # --- state access (tests, counterfactual analysis) -----------------------------------------
     def get_state(self) -> dict[str, np.ndarray]:
         """The state as int64 class indices per factor (a copy)."""
