@@ -119,15 +119,7 @@ def sparse_reward(pred: Predicates) -> float:
     return 1.0 if pred.success else 0.0
 
 
-TASKS: tuple[str, ...] = (
-    "butter_in_pot",
-    "pot_on_stove",
-    "stove_on",
-    "butter_melted",
-    "meatball_in_pot",
-    "meatball_cooked",
-    "full",
-)
+TASKS: tuple[str, ...] = (*STAGES[:-1], "full")
 """The task ladder, lowest rung first. Rung k (1-based) succeeds when stages 1..k of `STAGES` are
 all satisfied (`stage_level >= k`); `full` is rung 7, the seed's task (`Predicates.success`)."""
 
