@@ -48,12 +48,13 @@ class PolicyExtras(gym.Wrapper):
         super().__init__(env)
         spec = getattr(env, "spec", None)
         self.horizon = getattr(spec, "max_episode_steps", None) or 0
-        self._flags = getattr(env.unwrapped, "policy_flags", None)
+        # a flag, not the bound method: a wrapper that holds no callables pickles as plain data
+        self._flags = callable(getattr(env.unwrapped, "policy_flags", None))
         base = env.observation_space
         if not isinstance(base, spaces.Dict):
             raise TypeError(f"PolicyExtras needs a Dict observation space, got {type(base).__name__}")
         extra: dict[str, spaces.Space] = {"time": spaces.Box(0.0, 1.0, (1,), np.float32)}
-        if self._flags is not None:
+        if self._flags:
             n = len(env.unwrapped.policy_flag_names)  # type: ignore[attr-defined]
             extra["flags"] = spaces.Box(0.0, 1.0, (n,), np.float32)
         self.observation_space = spaces.Dict({**base.spaces, **extra})
@@ -63,8 +64,8 @@ class PolicyExtras(gym.Wrapper):
         out = dict(obs)
         frac = self._t / self.horizon if self.horizon else 0.0
         out["time"] = np.array([min(frac, 1.0)], np.float32)
-        if self._flags is not None:
-            out["flags"] = np.asarray(self._flags(), np.float32)
+        if self._flags:
+            out["flags"] = np.asarray(self.env.unwrapped.policy_flags(), np.float32)  # type: ignore[attr-defined]
         return out
 
     def reset(self, **kwargs: Any) -> tuple[dict[str, np.ndarray], dict]:
