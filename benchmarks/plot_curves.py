@@ -28,7 +28,7 @@ def main() -> None:
 
     fig, ax = plt.subplots(figsize=(7, 4))
     for spec in a.runs:
-        label, path = spec.split("=", 1)
+        label, path = spec.rsplit("=", 1)
         rows = read_csv(f"{path}/progress.csv")
         step = np.array([r["step"] for r in rows], float)
         sr = np.array([r["success_rate"] for r in rows], float)
