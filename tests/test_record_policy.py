@@ -15,8 +15,8 @@ pytest.importorskip("stable_baselines3")
 import elden_kitchen  # noqa: F401
 from elden_kitchen.agent.explore.config import TrainConfig
 from elden_kitchen.agent.explore.policy import load_policy
+from elden_kitchen.agent.explore.policy_obs import PolicyExtras, PolicyFeatures, extras_of
 from elden_kitchen.agent.explore.train import train
-from elden_kitchen.agent.explore.vec_env import PolicyObservation
 from elden_kitchen.cli import main
 from elden_kitchen.rrd import Rrd
 
@@ -26,12 +26,12 @@ SKILLS = 6
 
 
 def tiny_run(out, env: str):
-    """A few dozen PPO steps with the default settings otherwise (one-hot policy input)."""
+    """A few dozen PPO steps with the default settings otherwise (the `features` policy input)."""
     cfg = TrainConfig(
         env=env, method="none", seed=0, steps=32, n_envs=1, n_steps=32, batch_size=32, n_epochs=1,
         out=str(out), progress=False,
     )  # fmt: skip
-    assert cfg.policy_obs == "onehot"  # the default, which record used to ignore
+    assert cfg.policy_obs == "features"  # the default (time and flags beside the factors)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # envs that cannot be pickled resume from a reset
         train(cfg, ("elden_kitchen",))
@@ -56,15 +56,16 @@ def thawing_run(tmp_path_factory):
 
 
 def policy_actions(run, seed: int, n: int) -> list[str]:
-    """The skills the run's policy picks, computed here from policy.zip and the one-hot encoding."""
+    """The skills the run's policy picks, computed here from policy.zip and the `features` encoding
+    (the env wrapped in PolicyExtras, as in training)."""
     from stable_baselines3 import PPO
 
     model = PPO.load(str(run / "policy.zip"), device="cpu")  # our own file: SB3's plain loader is fine
-    env = gym.make("elden_kitchen/Kitchen-v0")
+    env = PolicyExtras(gym.make("elden_kitchen/Kitchen-v0"))
     base = env.unwrapped
-    enc = PolicyObservation(load_policy(run).spec, onehot=True)
+    enc = PolicyFeatures(base.factor_spec, extras_of(env.observation_space))
     obs, _ = env.reset(seed=seed)
-    with pytest.raises(ValueError, match="Unexpected observation shape"):
+    with pytest.raises((ValueError, KeyError)):
         model.predict(obs, deterministic=True)  # the raw observation: what record used to feed it
     names = []
     for _ in range(n):
@@ -159,6 +160,6 @@ def test_a_policy_whose_config_disagrees_with_it_is_refused(kitchen_run, tmp_pat
         load_policy(run)
     trained = load_policy(kitchen_run / "policy.zip")
     assert trained.env == "elden_kitchen/Kitchen-v0" and trained.step == 32
-    obs = gym.make("elden_kitchen/Kitchen-v0").reset(seed=0)[0]
+    obs = trained.wrap_env(gym.make("elden_kitchen/Kitchen-v0")).reset(seed=0)[0]
     assert 0 <= trained.act(obs, deterministic=True) < 9
     assert np.asarray(trained.act(obs)).shape == ()

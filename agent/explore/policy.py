@@ -75,7 +75,13 @@ class TrainedPolicy:
     def wrap_env(self, env: Any) -> Any:
         """The env as the policy saw it in training: wrapped in `PolicyExtras` (episode time, the env's
         held/touched flags) for a `features` policy, else unchanged. Run the policy on this env."""
-        return PolicyExtras(env) if self.config.policy_obs == "features" else env
+        if self.config.policy_obs != "features":
+            return env
+        import gymnasium as gym
+
+        # time is a fraction of the training env's limit (its registered one), whatever env's is
+        registered = self.config.env in gym.registry and gym.spec(self.config.env).max_episode_steps
+        return PolicyExtras(env, horizon=registered or None)
 
     def act(self, obs: Mapping[str, Any], deterministic: bool = False) -> Any:
         """The action for one observation of the env (a Dict keyed by factor name; of the env

@@ -44,10 +44,12 @@ EXTRA_KEYS = ("time", "flags")
 class PolicyExtras(gym.Wrapper):
     """Adds `time` (and the env's `policy_flags()` as `flags`) to a Dict observation."""
 
-    def __init__(self, env: gym.Env):
+    def __init__(self, env: gym.Env, horizon: int | None = None):
+        """horizon: the steps `time` is a fraction of (default: the env's own time limit); a policy
+        run on an env with another limit than in training needs its training horizon here."""
         super().__init__(env)
         spec = getattr(env, "spec", None)
-        self.horizon = getattr(spec, "max_episode_steps", None) or 0
+        self.horizon = horizon or getattr(spec, "max_episode_steps", None) or 0
         # a flag, not the bound method: a wrapper that holds no callables pickles as plain data
         self._flags = callable(getattr(env.unwrapped, "policy_flags", None))
         base = env.observation_space

@@ -98,7 +98,9 @@ def make_venv(config: TrainConfig) -> DummyVecEnv:
 
     def factory() -> Any:
         env = make_env(config.env)
-        return Monitor(PolicyExtras(env) if config.policy_obs == "features" else env)
+        if config.policy_obs == "features" and hasattr(env.unwrapped, "factor_spec"):
+            env = PolicyExtras(env)  # (an env without a factor spec is refused below)
+        return Monitor(env)
 
     venv = DummyVecEnv([factory] * config.n_envs)
     base = venv.envs[0].unwrapped
