@@ -47,15 +47,15 @@ class CookingParams:
     """Timings and thresholds of the cooking state machines.
 
     Default timings, and why. The scripted solution is 16 skills (butter -> pot 4, pot -> burner 4,
-    switch on 2, meatball -> pot 4, switch off 2) of ~1-3 s simulated each, and a waiting skill is a
-    dwell of ~0.5 s. Like the original's, it waits for the melt before it fetches the meatball, then
-    waits for the cook. With heat_up_time 1 s and min_heat 0.25 the butter has melted
-    melt_time + 1.04 s = 6.0 s after the switch turns on: ~5.5 s, 12 dwells, after the toggle skill
-    ends. The meatball lands at full heat and cooks during the drop, the move to the switch and the
-    toggle (~4 s), so 6 s of cook_time leave 5 dwells. That is 16 + 12 + 5 = 33 skills of a
-    100-skill episode (the original: about 30-35); skills of 1 s or 3 s each give 36 or 31. A policy
-    that fetches the meatball while the butter melts needs only about 21. To be retuned once skills
-    exist.
+    switch on 2, meatball -> pot 4, switch off 2) of ~0.5-2.5 s simulated each (MOVE_TO ~1-1.5 s, a
+    carry ~2 s), and a waiting skill (DROP with an empty hand) is a dwell of 0.24 s. Like the
+    original's, it waits for the melt before it fetches the meatball, then waits for the cook. With
+    heat_up_time 1 s and min_heat 0.25 the butter has melted 2.56 s after the switch turns on (melt_time
+    plus the heat-up lag, which tends to 1.04 s once the heat saturates): ~9 dwells after the toggle
+    skill ends. The meatball lands at full heat; 2.4 s of cook_time
+    leave ~8 dwells. That is 16 + 17 = 33 skills of a 100-skill episode (the original: about 30-35;
+    measured: 33 on layouts 0-9). A policy that fetches the meatball while the butter melts (~5 s for
+    the move, grasp, carry and drop) needs about 18.
 
     melt_time: seconds of full heat (heat 1) that melt the butter from 0 to 1 [s]
     cook_time: seconds of full heat that cook the meatball from 0 to 1 [s]
@@ -70,8 +70,8 @@ class CookingParams:
         about [-0.35, 0.35] rad, off at negative angles.
     """
 
-    melt_time: float = field(default=5.0, metadata={"help": "seconds of full heat to melt the butter"})
-    cook_time: float = field(default=6.0, metadata={"help": "seconds of full heat to cook the meatball"})
+    melt_time: float = field(default=1.6, metadata={"help": "seconds of full heat to melt the butter"})
+    cook_time: float = field(default=2.4, metadata={"help": "seconds of full heat to cook the meatball"})
     heat_up_time: float = field(default=1.0, metadata={"help": "burner heat-up time constant [s]"})
     cool_down_time: float = field(default=3.0, metadata={"help": "burner cool-down time constant [s]"})
     min_heat: float = field(default=0.25, metadata={"help": "burner heat that counts as heated [1]"})

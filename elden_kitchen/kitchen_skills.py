@@ -16,8 +16,9 @@ preconditions are:
 | 7     | drop               | lower the held object onto what is below it, release, retreat; empty: wait  |
 | 8     | toggle             | press the switch's raised end down; hand empty, tool above that end         |
 
-A failed precondition is a failed skill that only dwells (`SkillParams.dwell`), so any skill can be
-used to wait; DROP with an empty, open hand is the scripted policy's wait.
+A failed precondition is a failed skill that costs one zero-motion control step
+(`SkillParams.fail_time`, as in the original); DROP with an empty, open hand is the deliberate wait
+(`SkillParams.dwell`), the scripted policy's way to let the butter melt and the meatball cook.
 """
 
 from __future__ import annotations

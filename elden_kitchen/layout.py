@@ -116,28 +116,88 @@ def check_layout(layout: Layout, params: LayoutParams | None = None) -> list[str
     return problems
 
 
-def sample_layout(seed: int, params: LayoutParams | None = None) -> Layout:
-    """A valid random layout; the same seed and params give the same layout bit for bit."""
-    p = params or LayoutParams()
-    rng = np.random.default_rng(np.random.SeedSequence(seed))
+_DRAWS = 12  # uniform draws per candidate layout, in sampling order (see `_candidates`)
+_BLOCK = 256  # candidates drawn at once: the generator's stream is the same as one draw at a time
+
+
+def _candidates(u: np.ndarray, p: LayoutParams) -> dict[str, np.ndarray]:
+    """Candidate layouts from uniform draws u (k, 12) in [0, 1): stove, switch, pot xy, pot yaw, butter
+    xy, meatball xy, butter yaw. `lo + (hi - lo) * u` is exactly what `Generator.uniform` computes."""
     (x0, x1), (y0, y1) = p.x_range, p.y_range
 
-    def xy() -> tuple[float, float]:
-        return (float(rng.uniform(x0, x1)), float(rng.uniform(y0, y1)))
+    def xy(i: int) -> np.ndarray:
+        return np.stack([x0 + (x1 - x0) * u[:, i], y0 + (y1 - y0) * u[:, i + 1]], axis=1)
 
-    for _ in range(p.max_tries):
-        layout = Layout(
-            stove=xy(),
-            switch=xy(),
-            pot=xy(),
-            pot_yaw=float(rng.uniform(-np.pi, np.pi)),
-            butter=xy(),
-            meatball=xy(),
-            butter_yaw=float(rng.uniform(-np.pi / 4, np.pi / 4)),
-            seed=seed,
-        )
-        if not check_layout(layout, p):
+    return {
+        "stove": xy(0),
+        "switch": xy(2),
+        "pot": xy(4),
+        "pot_yaw": -np.pi + (np.pi - -np.pi) * u[:, 6],
+        "butter": xy(7),
+        "meatball": xy(9),
+        "butter_yaw": -np.pi / 4 + (np.pi / 4 - -np.pi / 4) * u[:, 11],
+    }
+
+
+def _valid(c: dict[str, np.ndarray], p: LayoutParams) -> np.ndarray:
+    """(k,) bool: `not check_layout(...)` for each candidate, the same arithmetic over a batch (a reset
+    draws ~100 candidates; one check at a time cost tens of milliseconds)."""
+    yaw = c["pot_yaw"]
+    axis = np.stack([np.cos(yaw), np.sin(yaw)], axis=1)  # (k, 2)
+    # Footprint discs of each item: (centres (k, j, 2), radii (j,)).
+    fp: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    for item in ("stove", "switch", "pot", "butter", "meatball"):
+        local = np.asarray(_FOOTPRINTS[item])
+        offset = local[:, 0][None, :, None] * (axis[:, None, :] if item == "pot" else np.array([1.0, 0.0]))
+        fp[item] = (offset + c[item][:, None, :], local[:, 2])
+    ok = np.ones(len(yaw), dtype=bool)
+
+    def apart(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+        d = a[0][:, :, None, :] - b[0][:, None, :, :]
+        dist = np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1])  # (k, ja, jb)
+        return ~(dist < a[1][:, None] + b[1][None, :] + p.clearance).any(axis=(1, 2))
+
+    items = list(fp)
+    for i, a in enumerate(items):
+        centres = fp[a][0][:, :1] if a == "stove" else fp[a][0]
+        r = np.sqrt(centres[..., 0] * centres[..., 0] + centres[..., 1] * centres[..., 1])
+        ok &= ((r <= p.reach) & (r >= p.min_reach)).all(axis=1)
+        for b in items[i + 1 :]:
+            ok &= apart(fp[a], fp[b])
+    pot = c["pot"]
+    norm = np.maximum(np.sqrt(pot[:, 0] * pot[:, 0] + pot[:, 1] * pot[:, 1]), 1e-9)
+    ok &= ~((pot[:, 0] / norm) * axis[:, 0] + (pot[:, 1] / norm) * axis[:, 1] < -0.2)
+    ring = (c["stove"][:, None, :] + 0.0, np.array([_FOOTPRINTS["pot"][0][2] + 0.07]))
+    for b in ("switch", "butter", "meatball"):
+        ok &= apart(ring, fp[b])
+    return ok
+
+
+def sample_layout(seed: int, params: LayoutParams | None = None) -> Layout:
+    """A valid random layout; the same seed and params give the same layout bit for bit.
+
+    Rejection sampling: candidates are drawn until one passes `check_layout`."""
+    p = params or LayoutParams()
+    rng = np.random.default_rng(np.random.SeedSequence(seed))
+    tried = 0
+    while tried < p.max_tries:
+        k = min(_BLOCK, p.max_tries - tried)
+        c = _candidates(rng.random((k, _DRAWS)), p)
+        hits = np.flatnonzero(_valid(c, p))
+        if len(hits):
+            i = int(hits[0])
+            layout = Layout(
+                stove=(float(c["stove"][i, 0]), float(c["stove"][i, 1])),
+                switch=(float(c["switch"][i, 0]), float(c["switch"][i, 1])),
+                pot=(float(c["pot"][i, 0]), float(c["pot"][i, 1])),
+                pot_yaw=float(c["pot_yaw"][i]),
+                butter=(float(c["butter"][i, 0]), float(c["butter"][i, 1])),
+                meatball=(float(c["meatball"][i, 0]), float(c["meatball"][i, 1])),
+                butter_yaw=float(c["butter_yaw"][i]),
+                seed=seed,
+            )
             return layout
+        tried += k
     raise ConfigError(
         f"no valid layout found in {p.max_tries} tries for seed {seed}; widen LayoutParams.x_range/y_range "
         "or lower clearance"

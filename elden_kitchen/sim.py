@@ -288,10 +288,8 @@ class KitchenSim:
         self._pristine = {k: np.array(getattr(m, k), copy=True) for k in MODEL_FIELDS}
         self._dt = float(m.opt.timestep)
         self._settle_steps = round(SETTLE_TIME / self._dt)
-        self._views = _Views(self.data)
-        self._ctrl = self.data.ctrl  # a view, valid for the data's lifetime
+        self._bind_views()
         self._fractions: dict[int, np.ndarray] = {}  # ramp fractions i / n, i = 1..n, by n
-        self._warnings = [self.data.warning[i] for i in _BAD_WARNINGS]  # live views
         self._rng = np.random.default_rng()
         self._pending = 0
         self._shown: tuple[int, ...] | None = None
@@ -324,6 +322,23 @@ class KitchenSim:
         self.facts: Facts = Facts()
         self.predicates: Predicates = evaluate(self.state, self.facts)
         self.layout: Layout | None = None
+
+    # ------------------------------------------------------------------ copies
+    _LIVE = ("_views", "_ctrl", "_warnings")
+
+    def _bind_views(self) -> None:
+        """The persistent views into `data` (a copy of the sim needs its own, on its own data)."""
+        self._views = _Views(self.data)
+        self._ctrl = self.data.ctrl  # a view, valid for the data's lifetime
+        self._warnings = [self.data.warning[i] for i in _BAD_WARNINGS]  # live views
+
+    def __getstate__(self) -> dict:
+        # pickle and copy.deepcopy would turn the views into detached arrays: rebuilt on the copy.
+        return {k: v for k, v in self.__dict__.items() if k not in self._LIVE}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind_views()
 
     # ------------------------------------------------------------------ episode control
     def reset(self, seed: int | None = None, layout: Layout | None = None) -> None:

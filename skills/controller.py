@@ -123,7 +123,6 @@ class ArmController:
         self.ik = ArmIK(ik_model, arm.arm_joints, arm.tcp_site, p.ik, collision_pairs)
         self._mirror = BodyPoseMirror(model, ik_model) if ik_model is not model else None
         self._ik_site = mujoco.mj_name2id(ik_model, mujoco.mjtObj.mjOBJ_SITE, arm.tcp_site)
-        self._ref_xpos = self.ik.cfg.data.site_xpos[self._ik_site]
         q = data.qpos[self.arm.qpos]
         self.posture = np.array(q if posture is None else posture, dtype=float)
         if self.posture.shape != q.shape:
@@ -140,8 +139,7 @@ class ArmController:
         act = self.arm.actuators
         contiguous = bool(np.all(np.diff(act) == 1))
         self._act: slice | np.ndarray = slice(int(act[0]), int(act[-1]) + 1) if contiguous else act
-        self._ctrl = data.ctrl  # views, valid for the data's lifetime
-        self._tcp_xpos = data.site_xpos[self.arm.tcp]
+        self._bind_views()
         self.pads = (GeomSet(model, [self.arm.pads[0]]), GeomSet(model, [self.arm.pads[1]]))
         self.hand_geoms = GeomSet(
             model, [g for g in range(model.ngeom) if int(model.geom_bodyid[g]) in self.arm.hand_bodies]
@@ -149,6 +147,21 @@ class ArmController:
         self.physics_steps = 0
         self.control_steps = 0
         self.ik_calls = 0
+
+    _LIVE = ("_ctrl", "_tcp_xpos", "_ref_xpos")
+
+    def _bind_views(self) -> None:
+        self._ctrl = self.data.ctrl  # views, valid for the data's lifetime
+        self._tcp_xpos = self.data.site_xpos[self.arm.tcp]
+        self._ref_xpos = self.ik.cfg.data.site_xpos[self._ik_site]
+
+    def __getstate__(self) -> dict:
+        # A pickled or deep-copied controller gets views into its own (copied) data, not detached arrays.
+        return {k: v for k, v in self.__dict__.items() if k not in self._LIVE}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind_views()
 
     # -- measurements -------------------------------------------------------------------------
     def tool_pose(self) -> tuple[np.ndarray, np.ndarray]:
@@ -263,8 +276,9 @@ class ArmController:
         self._ctrl[self._act] = self._arm_command(self.ik.arm_q(), None)
 
     def fail(self, name: str, reason: str) -> SkillResult:
-        """End a skill as failed after a dwell (so a failed skill still advances time)."""
-        self.hold(self.params.dwell)
+        """End a skill as failed after `params.fail_time` of holding still (one control step by default:
+        a failed skill still advances time, but little)."""
+        self.hold(self.params.fail_time)
         return self.result(name, False, reason)
 
     def follow(
@@ -309,9 +323,9 @@ class ArmController:
                 try:
                     q = self.ik.step_down(pos, yaw if t < path.duration else end_yaw, self.dt)
                 except IKError as e:
-                    # Hold where the arm is and dwell: a failed skill still takes time.
+                    # Hold where the arm is: a failed skill still takes time (`fail_time`).
                     self._hold_arm()
-                    self.hold(p.dwell)
+                    self.hold(p.fail_time)
                     return f"ik failed: {e}"
                 self.ik_calls += 1
                 last_pos, last_yaw = pos, yaw

@@ -62,7 +62,7 @@ class IKParams:
     max_joint_speed: float = 2.0
     limit_gain: float = 0.95
     collision_min_distance: float = 0.002
-    collision_detection_distance: float = 0.06
+    collision_detection_distance: float = 0.1
     collision_gain: float = 0.85
 
     def __post_init__(self) -> None:
@@ -187,9 +187,6 @@ class ArmIK:
         self._target_set = False
         self._frame_stale = False  # the mink FrameTask's target lags `_target`
         self._jac = np.zeros((6, model.nv))
-        self._jac_pos, self._jac_rot = self._jac[:3], self._jac[3:]
-        self._site_xmat = self.cfg.data.site_xmat[self._site_id]  # views, valid for the data's lifetime
-        self._site_xpos = self.cfg.data.site_xpos[self._site_id]
         self._frame_cost = np.asarray(self.frame.cost, dtype=float)
         self._neg_cost_col = -self._frame_cost[:, None]
         self._error_scale = -self.frame.gain * self._frame_cost
@@ -202,9 +199,26 @@ class ArmIK:
         )
         self._post_c = self.posture.gain * self._post_cost**2  # posture part of c, per unit of q - q*
         self._post_diag = self._post_cost**2
-        self._qpos = self.cfg.data.qpos  # a view, valid for the configuration's lifetime
+        self._bind_views()
         self._reach_dt = -1.0
         self._reach = self._neg_reach = np.zeros(self._n)
+
+    _LIVE = ("_jac_pos", "_jac_rot", "_site_xmat", "_site_xpos", "_qpos")
+
+    def _bind_views(self) -> None:
+        self._jac_pos, self._jac_rot = self._jac[:3], self._jac[3:]
+        d = self.cfg.data
+        self._site_xmat = d.site_xmat[self._site_id]  # views, valid for the data's lifetime
+        self._site_xpos = d.site_xpos[self._site_id]
+        self._qpos = d.qpos
+
+    def __getstate__(self) -> dict:
+        # pickle and copy.deepcopy detach views from their base: the copy rebuilds its own.
+        return {k: v for k, v in self.__dict__.items() if k not in self._LIVE}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind_views()
 
     def _init_collision_gate(self) -> None:
         # mink culls pairs by bounding spheres; a counter top's is metres wide, so every arm geom would

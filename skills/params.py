@@ -32,7 +32,11 @@ class SkillParams:
     settle_time: time allowed after the path's end to come within tolerance [s]
     blocked_error: tool distance from its commanded pose that counts as blocked [m]
     blocked_time: time the tool must stay that far off to end the skill as blocked [s]
-    dwell: time a failed or already-satisfied skill holds still [s]
+    dwell: time a deliberate wait holds still [s]: DROP with an empty, open hand, TOGGLE on a switch
+        already past its target (a satisfied skill: a way to wait)
+    fail_time: time a failed precondition (or an IK failure) holds still [s], rounded up to whole
+        control steps: the default is one control step, the original's single zero-motion step, so a
+        skill that cannot apply costs little simulated time
     gripper_close_time: ramp time of the gripper command from open to closed [s] (a step slams the
         fingers into the object)
     gripper_open_time: ramp time from closed to open [s]
@@ -47,24 +51,25 @@ class SkillParams:
     """
 
     control_dt: float = field(default=0.08, metadata={"help": "control period [s]"})
-    move_speed: float = 0.6
-    carry_speed: float = 0.4
-    move_accel: float = 3.0
-    carry_accel: float = 0.6
-    lower_speed: float = 0.3
-    slow_speed: float = 0.12
-    press_speed: float = 0.04
-    yaw_speed: float = 2.5
-    carry_yaw_speed: float = 1.5
-    travel_clearance: float = 0.12
+    move_speed: float = 1.0
+    carry_speed: float = 0.6
+    move_accel: float = 8.0
+    carry_accel: float = 1.5
+    lower_speed: float = 0.5
+    slow_speed: float = 0.2
+    press_speed: float = 0.1
+    yaw_speed: float = 3.0
+    carry_yaw_speed: float = 2.0
+    travel_clearance: float = 0.15
     position_tolerance: float = 0.005
     yaw_tolerance: float = 0.05
     settle_time: float = 0.8
     blocked_error: float = 0.03
     blocked_time: float = 0.24
-    dwell: float = 0.5
-    gripper_close_time: float = 0.4
-    gripper_open_time: float = 0.25
+    dwell: float = 0.24
+    fail_time: float = 0.08
+    gripper_close_time: float = 0.3
+    gripper_open_time: float = 0.2
     grasp_radius: float = 0.025
     grasp_lift: float = 0.05
     grasp_lift_ratio: float = 0.7

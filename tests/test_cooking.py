@@ -193,15 +193,26 @@ def test_melts_after_exactly_melt_time_of_full_heat(dt, melt_time):
     assert s.butter_melt == 1.0 and s.butter_melted
 
 
-def test_melt_from_switch_on_lags_by_the_heat_up():
-    """From cold, the melt ends tau*ln(1/(1-min_heat)) + (1-min_heat)*tau after melt_time."""
+@pytest.mark.parametrize("melt_time", [5.0, 8.0])
+def test_melt_from_switch_on_lags_by_the_heat_up(melt_time):
+    """From cold, once the heat has saturated, the melt ends tau*ln(1/(1-min_heat)) + (1-min_heat)*tau
+    after melt_time."""
+    params = dataclasses.replace(P, melt_time=melt_time)
     lag = P.heat_up_time * (math.log(1 / (1 - P.min_heat)) + (1 - P.min_heat))
     assert lag == pytest.approx(1.04, abs=0.01)  # the figure in CookingParams' docstring
     f = Facts(switch_past_on=True, pot_on_burner=True, butter_in_pot=True)
     dt, s, t = 0.001, initial_state(), 0.0
     while not s.butter_melted:
+        s, t = transition(s, f, dt, params), t + dt
+    assert t == pytest.approx(melt_time + lag, abs=0.02)  # exp(-t / tau) of the gap is left, < 1e-2
+
+
+def test_default_melt_from_switch_on_takes_the_documented_time():
+    f = Facts(switch_past_on=True, pot_on_burner=True, butter_in_pot=True)
+    dt, s, t = 0.001, initial_state(), 0.0
+    while not s.butter_melted:
         s, t = transition(s, f, dt, P), t + dt
-    assert t == pytest.approx(P.melt_time + lag, abs=2 * dt)
+    assert t == pytest.approx(2.56, abs=2 * dt)  # the figure in CookingParams' docstring
 
 
 def test_a_meatball_in_a_heated_pot_cooks_once_the_butter_has_melted():
@@ -296,8 +307,9 @@ def test_one_long_step_equals_many_short_ones(state, facts, n):
 
 def test_a_slower_skill_heats_longer():
     f = Facts(pot_on_burner=True, butter_in_pot=True)
-    fast = transition(HOT, f, 1.0, P)
-    slow = transition(HOT, f, 2.0, P)
+    params = dataclasses.replace(P, melt_time=5.0)  # neither step melts it through
+    fast = transition(HOT, f, 1.0, params)
+    slow = transition(HOT, f, 2.0, params)
     assert slow.butter_melt == pytest.approx(2 * fast.butter_melt)
 
 

@@ -29,7 +29,7 @@ def _same(a, b) -> bool:
 @pytest.mark.parametrize("how", ["pickle", "deepcopy"])
 def test_a_copy_mid_episode_steps_identically(env_id, how):
     if env_id in KITCHEN:
-        pytest.skip("kitchen env copies: covered by the kitchen-speed issue's test")
+        pytest.skip("kitchen env copies: covered by tests/test_kitchen_copies.py")
     env = gym.make(env_id)
     env.reset(seed=3)
     env.action_space.seed(3)

@@ -119,9 +119,9 @@ def test_layout_fixture_is_valid():
 # ---------------------------------------------------------------------------------------------- cooking
 def test_butter_melts_within_its_documented_time(sim):
     params = sim.cooking
-    # CookingParams documents melt_time + ~1.04 s of heat-up lag: 6.04 s after switching on.
+    # CookingParams documents 2.56 s after switching on (melt_time plus the heat-up lag).
     documented = time_to_exposure(params.melt_time, params)
-    assert documented == pytest.approx(params.melt_time + 1.04, abs=0.01)
+    assert documented == pytest.approx(2.56, abs=0.01)
     pot_on_burner(sim)
     butter_in_pot(sim)
     sim.step(50)
@@ -169,7 +169,7 @@ def test_meatball_in_the_heated_pot_before_the_melt_is_overcooked(sim):
 def test_switching_off_stops_cooking_and_then_succeeds(sim):
     melt(sim)
     meatball_in_pot(sim)
-    sim.step(round(2.0 / sim.model.opt.timestep))
+    sim.step(round(0.3 * sim.cooking.cook_time / sim.model.opt.timestep))
     cook = sim.state.meatball_cook
     assert 0.2 < cook < 0.5
     set_switch(sim, SWITCH_OFF)
@@ -433,7 +433,7 @@ def test_get_state_set_state_round_trip_bit_for_bit(scene):
     butter_in_pot(sim)
     sim.step(50)
     set_switch(sim, SWITCH_ON)
-    sim.step(round(5.9 / sim.model.opt.timestep))  # just before the melt
+    sim.step(round(2.4 / sim.model.opt.timestep))  # just before the melt (2.56 s after switching on)
     snap = sim.get_state()
     assert not sim.state.butter_melted
     q1, s1 = _run(sim, 200)

@@ -189,7 +189,9 @@ def test_grasp_far_from_any_object_fails_fast_with_a_reason(kitchen):
     r = ks.run(GRASP)
     assert not r.success
     assert "precondition" in r.reason and "cm from" in r.reason and "MOVE_TO" in r.reason
-    assert r.sim_time == pytest.approx(ks.controller.params.dwell, abs=ks.controller.dt)
+    # Fails fast: one zero-motion control step (`fail_time`), not the dwell of a deliberate wait.
+    assert r.sim_time == pytest.approx(ks.controller.dt) == pytest.approx(ks.controller.params.fail_time)
+    assert r.control_steps == 1
     assert np.abs(sim.data.qpos[sim.ids.arm_qpos] - q0[sim.ids.arm_qpos]).max() < 1e-3
 
 

@@ -131,6 +131,12 @@ class _KitchenBase(gym.Env):
         self._broken = True  # until the first reset
         self._last_obs: dict[str, np.ndarray] | None = None
 
+    def __getstate__(self) -> dict:
+        # A renderer (an OpenGL context) cannot be pickled; the copy makes its own on its first render().
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state
+
     @property
     def model(self):
         """The simulation's MjModel (read-only for users: the env edits it at reset and when butter melts)."""
@@ -268,8 +274,9 @@ class KitchenEnv(_KitchenBase):
     | 7      | drop               | lower the held object, release, retreat; empty hand: a short wait |
     | 8      | toggle             | press the switch's raised end; only with the hand above it       |
 
-    A skill whose precondition fails (or whose IK has no solution) is a failed skill: it only dwells
-    briefly, so repeating one is a way to wait. `info["skill"]` says what happened and why.
+    A skill whose precondition fails (or whose IK has no solution) is a failed skill that costs one
+    zero-motion control step (80 ms), as in the original; DROP with an empty hand is the way to wait
+    (a 0.24 s dwell). `info["skill"]` says what happened and why.
 
     ## Observation space: `Dict` keyed by factor (float32 `Box` each; categorical variables hold the
     class index)
@@ -352,6 +359,14 @@ class KitchenEnv(_KitchenBase):
       `objects_off_counter`); an object out of the room is a physics error (it used to run on, clipped);
       `reset(options=...)` rejects options instead of ignoring them. The id was kept: no episode that
       could still be solved changes.
+    - v0, revised before release (issue 13, "the kitchen at training speed"; the id is kept, as no
+      version was published): a failed precondition costs one zero-motion control step instead of a
+      0.5 s dwell; a deliberate wait (DROP with an empty hand, TOGGLE on a switch already past) dwells
+      0.24 s instead of 0.5 s; the arm moves faster within the Panda's limits (empty hand 1.0 m/s peak,
+      8 m/s^2; carrying 0.6 m/s, 1.5 m/s^2; lowering 0.5 m/s; short precise motions 0.2 m/s; switch
+      press 0.1 m/s; gripper 0.3 s to close) and travels 3 cm higher (clear of a pot on the burner at
+      speed); melt_time 5 -> 1.6 s and cook_time 6 -> 2.4 s keep the scripted solution at 33 skills
+      (25-40). A skill now takes ~0.7 s simulated on average instead of ~1.2 s.
     """
 
     ENV_ID = "Kitchen-v0"
