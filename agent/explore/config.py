@@ -34,7 +34,7 @@ METHODS: tuple[str, ...] = ("elden", "curiosity", "disagreement", "cai", "none")
 # Fields that may change when a run resumes: the budget and how it is watched. A new budget also
 # moves the end of the partial-derivative penalty's annealing window (it is a fraction of the run's
 # dynamics updates), so only an unchanged budget resumes bit for bit.
-RESUMABLE_CHANGES = frozenset({"steps", "progress", "resume", "out"})
+RESUMABLE_CHANGES = frozenset({"steps", "progress", "resume", "out", "workers"})
 
 
 def _help(text: str, **extra: Any) -> dict[str, Any]:
@@ -66,7 +66,14 @@ class TrainConfig:
     progress: bool = field(default=True, metadata=_help("show a progress bar"))
 
     # --- PPO (stable-baselines3, stock) -------------------------------------------------------
-    n_envs: int = field(default=8, metadata=_help("parallel envs (DummyVecEnv)"))
+    n_envs: int = field(default=8, metadata=_help("parallel envs"))
+    workers: int = field(
+        default=1,
+        metadata=_help(
+            "env worker processes, each stepping n_envs / workers envs (1: all in this process, "
+            "DummyVecEnv; the result is the same either way)"
+        ),
+    )
     n_steps: int = field(default=100, metadata=_help("steps per env per rollout"))
     batch_size: int = field(default=32, metadata=_help("PPO minibatch size"))
     n_epochs: int = field(default=10, metadata=_help("PPO epochs per rollout"))
@@ -147,8 +154,9 @@ class TrainConfig:
             raise AgentConfigError(f"policy_obs must be 'onehot' or 'raw', got {self.policy_obs!r}")
         if self.train_at not in ("step", "rollout"):
             raise AgentConfigError(f"train_at must be 'step' or 'rollout', got {self.train_at!r}")
-        for name in ("steps", "checkpoint_every", "n_envs", "n_steps", "batch_size", "n_epochs",
-                     "updates_per_step", "update_every", "dyn_batch", "ensemble", "dyn_width", "replay_capacity"):  # fmt: skip
+        for name in ("steps", "checkpoint_every", "n_envs", "workers", "n_steps", "batch_size", "n_epochs",
+                     "updates_per_step", "update_every", "dyn_batch", "ensemble", "dyn_width",
+                     "replay_capacity"):  # fmt: skip
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise AgentConfigError(f"{name} must be an integer >= 1, got {v!r}")

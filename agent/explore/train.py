@@ -62,7 +62,7 @@ from .config import TrainConfig
 from .learner import DynamicsLearner
 from .ppo_file import load_ppo, ppo_state
 from .runlog import CsvLog, plot_run
-from .vec_env import IntrinsicRewardVecEnv
+from .vec_env import IntrinsicRewardVecEnv, WorkerVecEnv
 
 
 @dataclass(frozen=True)
@@ -92,15 +92,21 @@ def import_modules(names: Sequence[str]) -> None:
         importlib.import_module(name)
 
 
-def make_venv(config: TrainConfig) -> DummyVecEnv:
-    """config.n_envs envs in a DummyVecEnv, each wrapped in SB3's Monitor (extrinsic episode stats)."""
+def make_venv(config: TrainConfig, setup_modules: Sequence[str] = ()) -> DummyVecEnv | WorkerVecEnv:
+    """config.n_envs envs, each wrapped in SB3's Monitor (extrinsic episode stats): in this process
+    (DummyVecEnv) with config.workers 1, else in that many worker processes (WorkerVecEnv, which
+    imports `setup_modules` once for all its workers)."""
 
     def factory() -> Any:
         return Monitor(make_env(config.env))
 
-    venv = DummyVecEnv([factory] * config.n_envs)
-    base = venv.envs[0].unwrapped
-    if not hasattr(base, "factor_spec"):
+    venv: DummyVecEnv | WorkerVecEnv
+    if config.workers > 1:
+        preload = (*setup_modules, "stable_baselines3.common.monitor")
+        venv = WorkerVecEnv([factory] * config.n_envs, workers=config.workers, preload=preload)
+    else:
+        venv = DummyVecEnv([factory] * config.n_envs)
+    if not venv.env_method("has_wrapper_attr", "factor_spec", indices=[0])[0]:
         venv.close()
         raise AgentConfigError(
             f"env {config.env!r} has no factor_spec; exploration needs a factored env (a Dict observation "
@@ -129,8 +135,10 @@ def build_ppo(config: TrainConfig, venv: IntrinsicRewardVecEnv) -> PPO:
     )
 
 
-def _pickle_envs(venv: DummyVecEnv) -> bytes | None:
+def _pickle_envs(venv: DummyVecEnv | WorkerVecEnv) -> bytes | None:
     try:
+        if isinstance(venv, WorkerVecEnv):
+            return venv.snapshot()
         return pickle.dumps(venv.envs, protocol=pickle.HIGHEST_PROTOCOL)
     except Exception as e:  # an env holding an unpicklable resource (a renderer, a socket)
         warnings.warn(
@@ -142,10 +150,22 @@ def _pickle_envs(venv: DummyVecEnv) -> bytes | None:
         return None
 
 
+def _env_package(venv: DummyVecEnv | WorkerVecEnv) -> str:
+    """The module of env 0's unwrapped class (the package a checkpoint's envs may come from)."""
+    if isinstance(venv, WorkerVecEnv):
+        return venv.unwrapped_module(0)
+    return type(venv.envs[0].unwrapped).__module__
+
+
 class Run:
     """One run's objects, built fresh or from a checkpoint; `train` drives it."""
 
-    def __init__(self, config: TrainConfig, rollout_hooks: Sequence[RolloutHook] = ()):
+    def __init__(
+        self,
+        config: TrainConfig,
+        rollout_hooks: Sequence[RolloutHook] = (),
+        setup_modules: Sequence[str] = (),
+    ):
         self.config = config
         self.out = config.run_dir()
         self.ckpt_path = self.out / "checkpoint.pt"
@@ -174,7 +194,8 @@ class Run:
                     f"cannot resume {self.out}: the config differs from the checkpoint's ({lines}); only "
                     "steps, progress and out may change"
                 )
-        self.raw_venv = make_venv(config)  # before the folder exists: a bad env leaves nothing behind
+        # before the folder exists: a bad env leaves nothing behind
+        self.raw_venv = make_venv(config, setup_modules)
         created = not self.out.exists()
         self.out.mkdir(parents=True, exist_ok=True)
         try:
@@ -221,13 +242,16 @@ class Run:
         self.venv.load_state_dict(payload["wrapper"])
         envs = None
         if payload["envs"] is not None:
-            package = type(self.raw_venv.envs[0].unwrapped).__module__
+            package = _env_package(self.raw_venv)
             try:
                 envs = safe_loads(payload["envs"], trusted=(package,))
             except UnsafePickleError as e:
                 raise AgentConfigError(f"{self.ckpt_path}: refused to load its envs: {e}") from None
-        if envs is not None:
-            self.raw_venv.envs = envs
+        if envs is not None:  # the episodes continue where the checkpoint left them
+            if isinstance(self.raw_venv, WorkerVecEnv):
+                self.raw_venv.restore(envs)
+            else:
+                self.raw_venv.envs = envs
         else:
             self.raw_venv.seed(self.config.seed + step)
             self.model._last_obs = self.venv.reset()  # type: ignore[assignment]
@@ -289,7 +313,7 @@ def train(
         raise AgentConfigError("TrainConfig.env is empty; pass a registered Gymnasium id")
     import_modules(setup_modules)
     torch.set_num_threads(1)
-    run = Run(config, rollout_hooks)
+    run = Run(config, rollout_hooks, setup_modules)
     model, total, interval = run.model, config.total_steps, config.checkpoint_interval
     bar = None
     if config.progress:

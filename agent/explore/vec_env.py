@@ -13,18 +13,29 @@ The policy sees `PolicyObservation`'s encoding: one float32 Box per factor, cate
 one-hot (so SB3's MultiInputPolicy reads classes, not class indices as magnitudes), continuous
 variables as they are. The terminal observation in `infos` is encoded the same way, as SB3 bootstraps
 time-outs from it.
+
+`WorkerVecEnv` steps the envs in worker processes, each holding a group of them (n_envs / workers,
+stepped one after the other in the worker): one process per core, with the long and short skills of
+a group evening out, rather than one process per env waiting in lockstep for the slowest skill.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import multiprocessing as mp
+import os
+import pickle
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, cast
 
+import cloudpickle
 import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices
 
+from ..errors import AgentConfigError
 from ..spec import FactorSpecLike, SpecView
+from . import env_worker
 from .learner import DynamicsLearner
 
 
@@ -202,3 +213,186 @@ class IntrinsicRewardVecEnv(VecEnvWrapper):
         self._ep = {k: np.asarray(v).copy() for k, v in state["episode"].items()}
         self.completed = list(state["completed"])
         self.step_stats = dict(state["step_stats"])
+
+
+def _recv(remote: Any) -> Any:
+    answer = remote.recv()
+    if isinstance(answer, env_worker.WorkerError):
+        raise RuntimeError(f"an env worker failed:\n{answer.text}")
+    return answer
+
+
+def default_workers() -> int:
+    """One worker per core this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+class WorkerVecEnv(VecEnv):
+    """An SB3 VecEnv whose envs live in `workers` processes, `len(env_fns) / workers` each (in order:
+    env i in worker i * workers // n_envs), stepped one after the other inside a worker.
+
+    Same semantics as `SubprocVecEnv` (auto-reset, `terminal_observation`, seeds and options used
+    once at the next `reset`), so PPO and the wrappers above see no difference. Each worker caps its
+    numeric libraries at one thread (`env_worker.one_thread`). `snapshot()` pickles every env
+    mid-episode (the format of `pickle.dumps(DummyVecEnv.envs)`), and `restore(envs)` continues them. start_method: multiprocessing's ("forkserver" by default where available, else
+    "spawn"; "fork" is not safe with torch's threads in the parent). preload: modules the forkserver
+    imports once, before it forks the workers (e.g. the package that registers the envs): a worker
+    then starts in about a second instead of importing them anew (~10 s with torch on a busy
+    machine); it takes effect only if this process has not started its forkserver yet.
+    """
+
+    def __init__(
+        self,
+        env_fns: Sequence[Callable[[], Any]],
+        workers: int | None = None,
+        start_method: str | None = None,
+        preload: Sequence[str] = (),
+    ):
+        n = len(env_fns)
+        workers = default_workers() if workers is None else workers
+        if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers:
+            raise AgentConfigError(f"workers must be a whole number >= 1, got {workers!r}")
+        if n < 1:
+            raise AgentConfigError("WorkerVecEnv needs at least one env factory")
+        workers = min(workers, n)
+        if start_method is None:
+            start_method = "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
+        ctx = mp.get_context(start_method)
+        if start_method == "forkserver":
+            ctx.set_forkserver_preload([env_worker.__name__, *preload])
+        self.groups = [list(range(w * n // workers, (w + 1) * n // workers)) for w in range(workers)]
+        self._where = [(w, j) for w, group in enumerate(self.groups) for j in range(len(group))]
+        self.remotes, self.processes = [], []
+        saved = {v: os.environ.get(v) for v in env_worker.THREAD_VARS}
+        os.environ.update({v: "1" for v in env_worker.THREAD_VARS})  # inherited by the workers
+        try:
+            for group in self.groups:
+                remote, work_remote = ctx.Pipe()
+                payload = cloudpickle.dumps([env_fns[i] for i in group])
+                p = ctx.Process(target=env_worker.work, args=(work_remote, remote, payload), daemon=True)
+                p.start()
+                work_remote.close()
+                self.remotes.append(remote)
+                self.processes.append(p)
+        finally:
+            for v, old in saved.items():
+                if old is None:
+                    os.environ.pop(v, None)
+                else:
+                    os.environ[v] = old
+        self.waiting, self.closed = False, False
+        self.remotes[0].send(("spaces", None))
+        observation_space, action_space, _ = _recv(self.remotes[0])
+        super().__init__(n, observation_space, action_space)
+
+    @property
+    def workers(self) -> int:
+        return len(self.groups)
+
+    def _gather(self, parts: list[Any]) -> Any:
+        if isinstance(parts[0], dict):
+            return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        return np.concatenate(parts)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        actions = np.asarray(actions)
+        for remote, group in zip(self.remotes, self.groups, strict=True):
+            remote.send(("step", actions[group]))
+        self.waiting = True
+
+    def step_wait(self) -> tuple[Any, np.ndarray, np.ndarray, list[dict]]:
+        results = [_recv(remote) for remote in self.remotes]
+        self.waiting = False
+        obs = self._gather([r[0] for r in results])
+        rews = np.concatenate([r[1] for r in results])
+        dones = np.concatenate([r[2] for r in results])
+        infos = [info for r in results for info in r[3]]
+        self.reset_infos = [info for r in results for info in r[4]]
+        return obs, rews, dones, infos
+
+    def reset(self) -> Any:
+        for remote, group in zip(self.remotes, self.groups, strict=True):
+            remote.send(("reset", ([self._seeds[i] for i in group], [self._options[i] for i in group])))
+        results = [_recv(remote) for remote in self.remotes]
+        self.reset_infos = [info for r in results for info in r[1]]
+        self._reset_seeds()
+        self._reset_options()
+        return self._gather([r[0] for r in results])
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        if self.waiting:
+            for remote in self.remotes:
+                remote.recv()
+        for remote in self.remotes:
+            remote.send(("close", None))
+        for remote, p in zip(self.remotes, self.processes, strict=True):
+            remote.recv()
+            p.join()
+            remote.close()
+        self.closed = True
+
+    def _ask(self, cmd: str, args: tuple, indices: VecEnvIndices) -> list[Any]:
+        """Send `cmd` with `args` + (local indices,) to the workers holding `indices`; results in order."""
+        wanted = self._get_indices(indices)
+        by_worker: dict[int, list[int]] = {}
+        for i in wanted:
+            by_worker.setdefault(self._where[i][0], []).append(self._where[i][1])
+        for w, local in by_worker.items():
+            self.remotes[w].send((cmd, (*args, local)))
+        answers = {w: iter(_recv(self.remotes[w])) for w in by_worker}
+        return [next(answers[self._where[i][0]]) for i in wanted]
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        return self._ask("get_attr", (attr_name,), indices)
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        wanted = self._get_indices(indices)
+        by_worker: dict[int, list[int]] = {}
+        for i in wanted:
+            by_worker.setdefault(self._where[i][0], []).append(self._where[i][1])
+        for w, local in by_worker.items():
+            self.remotes[w].send(("set_attr", (attr_name, value, local)))
+        for w in by_worker:
+            _recv(self.remotes[w])
+
+    def env_method(
+        self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any
+    ) -> list[Any]:
+        return self._ask("env_method", (method_name, method_args, method_kwargs), indices)
+
+    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
+        return self._ask("is_wrapped", (wrapper_class,), indices)
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        for remote in self.remotes:
+            remote.send(("render", None))
+        return [frame for remote in self.remotes for frame in _recv(remote)]
+
+    def snapshot(self) -> bytes:
+        """Every env pickled mid-episode (RNGs, simulation, wrappers): `pickle` of the list of envs in
+        env order, the format of a DummyVecEnv's `pickle.dumps(venv.envs)`."""
+        for remote in self.remotes:
+            remote.send(("snapshot", None))
+        envs = [env for remote in self.remotes for env in pickle.loads(_recv(remote))]  # our own workers'
+        return pickle.dumps(envs, protocol=pickle.HIGHEST_PROTOCOL)
+
+    def restore(self, envs: Sequence[Any]) -> None:
+        """Replace every env by the given ones (e.g. a checkpoint's, unpickled by the caller), in env
+        order: their episodes continue where they were."""
+        if len(envs) != self.num_envs:
+            raise AgentConfigError(f"restore needs {self.num_envs} envs, got {len(envs)}")
+        for remote, group in zip(self.remotes, self.groups, strict=True):
+            remote.send(("restore", pickle.dumps([envs[i] for i in group], protocol=pickle.HIGHEST_PROTOCOL)))
+        for remote in self.remotes:
+            _recv(remote)
+
+    def unwrapped_module(self, index: int) -> str:
+        """The module of env `index`'s unwrapped class."""
+        w, j = self._where[index]
+        self.remotes[w].send(("module", j))
+        return _recv(self.remotes[w])

@@ -2,6 +2,10 @@
 
     elden-kitchen train --env elden_kitchen/Thawing-v0 --method elden --seed 0 --steps 40000
     elden-kitchen train --env elden_kitchen/Thawing-v0 --method elden --seed 0 --steps 80000 --resume
+    elden-kitchen train --method elden --workers 2        # Kitchen-v0; the default is one per core
+
+The kitchen envs step in worker processes by default (`--workers`, one per core, each stepping
+n_envs / workers envs one after the other); the result does not depend on the number of workers.
 
 Every option is a field of `elden_kitchen.agent.explore.TrainConfig` (its docstring says where the
 defaults differ from the ELDEN paper's Table 4). The run folder (default runs/<env>/<method>/seed<S>)
@@ -62,9 +66,27 @@ def agent_errors_as_config_errors(fn: Callable[P, R]) -> Callable[P, R]:
     return wrapped
 
 
+KITCHEN_ENVS = ("elden_kitchen/Kitchen-v0", "elden_kitchen/KitchenLowLevel-v0")
+"""The envs whose steps cost enough physics that worker processes pay (the grid worlds step in microseconds)."""
+
+
+def default_workers(env_id: str) -> int:
+    """One worker process per core for the kitchen envs; 1 (in this process) for the others."""
+    from ..agent.explore.vec_env import default_workers as per_core
+
+    return per_core() if env_id in KITCHEN_ENVS else 1
+
+
 @dataclass(frozen=True)
 class Config(TrainConfig):
     env: str = field(default=DEFAULT_ENV, metadata={"help": "registered env id (elden_kitchen/...)"})
+    workers: int = field(
+        default=0,
+        metadata={
+            "help": "env worker processes, each stepping n_envs / workers envs; 0: one per core for the "
+            "kitchen envs, 1 (in this process) for the grid worlds"
+        },
+    )
     graph_rrd: bool = field(
         default=False,
         metadata={
@@ -73,6 +95,8 @@ class Config(TrainConfig):
     )
 
     def __post_init__(self) -> None:
+        if self.workers == 0:
+            object.__setattr__(self, "workers", default_workers(self.env))
         agent_errors_as_config_errors(super().__post_init__)()
         check_seed(self.seed)
         check_output_folder(self.run_dir())
