@@ -1,12 +1,23 @@
-"""Env throughput against the physics ceiling, measured in one run.
+"""Kitchen env throughput, in one run: skill steps/s, the env's cost over its physics, workers, reset.
 
-- Kitchen-v0 through `gymnasium.make`, one process: skill steps/s with the scripted policy (plus 20 %
-  random skills), and the physics steps those skills ran; the physics-only time of the same number of
-  bare `mj_step` calls on the same scene gives the ratio (env wall time / physics-only time).
-- The same with 2 worker processes (SB3 SubprocVecEnv): total skill steps/s.
-- KitchenLowLevel-v0: control steps/s with random actions, and its ratio to physics-only.
+- Kitchen-v0 through `gymnasium.make`, one process, for two skill mixes: the scripted policy with
+  20 % random skills (a data collector), and uniformly random skills (what an exploring agent
+  starts with). Skill steps/s counts `env.step` time only (not the policy's, nor resets).
+- env / physics-only, on the same steps: each run is repeated (the env is deterministic: the same
+  episode again) with a probe that records every control step's start state and commands; those
+  steps are then replayed with bare `mj_step` calls on a scratch `MjData` (the commands
+  precomputed: one `ctrl` write and one `mj_step` per physics step). The ratio is the env's time
+  over the replay's: what everything that is not `mj_step` costs (IK, facts, cooking, the
+  dependency tracker, observations, Python), on exactly the states the env visited.
+- Workers: n envs with random skills stepped in this process (DummyVecEnv) against the same envs
+  and actions in `WorkerVecEnv` worker processes (and SB3's SubprocVecEnv, one process per env);
+  wall-clock steps/s. These are the only wall-clock figures: they need the cores to be free.
+- reset: `env.reset()` time, median and max over episodes.
+- KitchenLowLevel-v0: control steps/s with random actions and its env / physics-only ratio.
 
-Run: `python benchmarks/env.py [--skills 300] [--low-steps 1000]`.
+Times are this thread's CPU time (`time.thread_time`) except for the workers: on a shared machine
+other processes then do not inflate them. Run:
+`python benchmarks/env.py [--skills 300] [--low-steps 1000] [--envs 8] [--vec-steps 40] [--workers 2]`.
 """
 
 from __future__ import annotations
@@ -22,99 +33,197 @@ import mujoco
 import numpy as np
 
 import elden_kitchen  # noqa: F401
-from elden_kitchen.layout import apply_layout, sample_layout
-from elden_kitchen.scene import build_scene
 
 KITCHEN = "elden_kitchen:elden_kitchen/Kitchen-v0"
+LOW = "elden_kitchen:elden_kitchen/KitchenLowLevel-v0"
+_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+clock = time.thread_time
 
 
-def physics_only(nstep: int) -> float:
-    """Seconds for `nstep` bare mj_step calls of the scene with the arm sweeping (the ceiling)."""
-    scene = build_scene()
-    m, d = scene.model, scene.make_data()
-    apply_layout(m, d, scene.ids, sample_layout(0))
-    home = d.ctrl.copy()
-    t0 = time.perf_counter()
-    for i in range(nstep):
-        d.ctrl[:7] = home[:7] + 0.3 * np.sin(0.002 * i)
-        mujoco.mj_step(m, d)
-    return time.perf_counter() - t0
+class Probe:
+    """Records each control step (state at its start, commands, physics steps) of an env's controller."""
+
+    def __init__(self, env: gym.Env):
+        base = env.unwrapped
+        self.sim = base.sim
+        self.ctl = base.skills.controller
+        self.bare = self.ctl.step_fn
+        self.records: list[tuple[np.ndarray, np.ndarray, np.ndarray | None, int]] = []
+        m, d = self.sim.model, self.sim.data
+        size = mujoco.mj_stateSize(m, _STATE)
+
+        def probed(n: int, ctrl: np.ndarray | None = None) -> None:
+            state = np.empty(size)
+            mujoco.mj_getState(m, d, state, _STATE)
+            self.records.append((state, d.ctrl.copy(), None if ctrl is None else np.array(ctrl), n))
+            self.bare(n, ctrl)
+
+        self.ctl.step_fn = probed
+
+    def replay(self) -> tuple[float, int]:
+        """(physics-only seconds, physics steps) of the recorded control steps."""
+        m = self.sim.model
+        scratch = mujoco.MjData(m)
+        total, steps = 0.0, 0
+        for state, start, target, n in self.records:
+            mujoco.mj_setState(m, scratch, state, _STATE)
+            mujoco.mj_forward(m, scratch)
+            if target is None:
+                t = clock()
+                mujoco.mj_step(m, scratch, nstep=n)
+                total += clock() - t
+            else:  # KitchenSim.step's ramp, precomputed
+                rows = [(target - start) * (i / n) + start for i in range(1, n)] + [target]
+                t = clock()
+                for row in rows:
+                    scratch.ctrl[:] = row
+                    mujoco.mj_step(m, scratch)
+                total += clock() - t
+            steps += n
+        return total, steps
 
 
-def skills_one_process(n_skills: int, seed: int = 0) -> tuple[float, int, int]:
+def skills(mode: str, n: int, seed: int, probe: bool = False) -> tuple[float, int, Probe | None]:
+    """(env.step seconds, skills, probe) of `n` Kitchen-v0 skills: "mix" (scripted + 20 % random) or "random"."""
     env = gym.make(KITCHEN)
     base = env.unwrapped
     policy = base.make_scripted_policy()
     rng = np.random.default_rng(seed)
     obs, _ = env.reset(seed=seed)
     policy.reset()
-    physics, done = 0, 0
-    t0 = time.perf_counter()
-    while done < n_skills:
-        a = policy(obs) if rng.random() > 0.2 else int(rng.integers(9))
-        steps0 = base.sim.data.time
-        obs, _, term, trunc, info = env.step(a)
-        physics += round((base.sim.data.time - steps0) / base.sim.model.opt.timestep)
-        done += 1
+    p = Probe(env) if probe else None
+    busy = 0.0
+    for _ in range(n):
+        if mode == "mix":
+            a = policy(obs) if rng.random() > 0.2 else int(rng.integers(9))
+        else:
+            a = int(rng.integers(9))
+        t = clock()
+        obs, _, term, trunc, _ = env.step(a)
+        busy += clock() - t
         if term or trunc:
             obs, _ = env.reset()
             policy.reset()
-    return time.perf_counter() - t0, done, physics
+    env.close()
+    return busy, n, p
 
 
-def skills_two_workers(n_skills: int) -> float:
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import SubprocVecEnv
-
-    venv = make_vec_env(KITCHEN, n_envs=2, seed=0, vec_env_cls=SubprocVecEnv)
-    venv.reset()
-    rng = np.random.default_rng(0)
-    t0 = time.perf_counter()
-    for _ in range(n_skills // 2):
-        venv.step(rng.integers(9, size=2))
-    elapsed = time.perf_counter() - t0
-    venv.close()
-    return 2 * (n_skills // 2) / elapsed
-
-
-def low_level(n: int) -> tuple[float, int]:
-    env = gym.make("elden_kitchen/KitchenLowLevel-v0")
-    env.action_space.seed(0)
-    env.reset(seed=0)
-    base = env.unwrapped
-    t_sim0 = base.sim.data.time
-    t0 = time.perf_counter()
+def resets(n: int, seed: int) -> np.ndarray:
+    env = gym.make(KITCHEN)
+    env.reset(seed=seed)
+    times = []
     for _ in range(n):
-        _, _, term, trunc, _ = env.step(env.action_space.sample())
+        env.step(int(env.action_space.sample()))  # a changed state to reset from
+        t = clock()
+        env.reset()
+        times.append(clock() - t)
+    env.close()
+    return np.array(times)
+
+
+def low_level(n: int, seed: int, probe: bool = False) -> tuple[float, Probe | None]:
+    env = gym.make(LOW)
+    env.action_space.seed(seed)
+    env.reset(seed=seed)
+    p = Probe(env) if probe else None
+    busy = 0.0
+    for _ in range(n):
+        a = env.action_space.sample()
+        t = clock()
+        _, _, term, trunc, _ = env.step(a)
+        busy += clock() - t
         if term or trunc:
             env.reset()
-    elapsed = time.perf_counter() - t0
-    return elapsed, round((base.sim.data.time - t_sim0) / base.sim.model.opt.timestep)
+    env.close()
+    return busy, p
+
+
+def _make_kitchen() -> gym.Env:
+    return gym.make(KITCHEN)
+
+
+def vec_rate(kind: str, n_envs: int, steps: int, workers: int) -> float:
+    """Wall-clock skill steps/s of n_envs Kitchen-v0 envs with random skills."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    from elden_kitchen.agent.explore.vec_env import WorkerVecEnv
+
+    fns = [_make_kitchen] * n_envs
+    if kind == "dummy":
+        venv = DummyVecEnv(fns)
+    elif kind == "subproc":
+        venv = SubprocVecEnv(fns)
+    else:
+        venv = WorkerVecEnv(fns, workers=workers, preload=("elden_kitchen",))
+    venv.seed(0)
+    venv.reset()
+    rng = np.random.default_rng(0)
+    venv.step(rng.integers(9, size=n_envs))  # warm
+    t = time.perf_counter()
+    for _ in range(steps):
+        venv.step(rng.integers(9, size=n_envs))
+    elapsed = time.perf_counter() - t
+    venv.close()
+    return n_envs * steps / elapsed
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--skills", type=int, default=300, help="skill steps to time")
+    ap.add_argument("--skills", type=int, default=300, help="skill steps timed per mix")
     ap.add_argument("--low-steps", type=int, default=1000, help="low-level control steps to time")
+    ap.add_argument("--resets", type=int, default=30)
+    ap.add_argument("--envs", type=int, default=8, help="envs in the worker comparison")
+    ap.add_argument("--vec-steps", type=int, default=40, help="vector steps in the worker comparison")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--no-subproc", action="store_true", help="skip SB3's SubprocVecEnv (one process per env)"
+    )
     args = ap.parse_args()
+    print(f"times: thread CPU time (workers: wall clock); load average {os.getloadavg()[0]:.1f} at the start")
 
-    wall, n, physics = skills_one_process(args.skills)
-    ceiling = physics_only(physics)
+    for mode, label in (("mix", "scripted + 20% random"), ("random", "random skills")):
+        busy, n, _ = skills(mode, args.skills, args.seed)
+        _, _, probe = skills(mode, args.skills, args.seed, probe=True)
+        assert probe is not None
+        physics, steps = probe.replay()
+        print(
+            f"Kitchen-v0, 1 process, {label}: {n / busy:7.1f} skill steps/s ({busy / n * 1e3:.2f} ms per skill, "
+            f"{steps / n:.0f} physics steps = {steps / n * 0.004:.2f} s simulated each)"
+        )
+        print(
+            f"  physics-only time of the same {steps} steps (bare mj_step on the visited states): "
+            f"{physics:.2f} s ({physics / steps * 1e6:.1f} us per step) -> env / physics = {busy / physics:.2f}x"
+        )
+
+    r = resets(args.resets, args.seed)
     print(
-        f"Kitchen-v0, 1 process: {n / wall:7.1f} skill steps/s ({wall / n * 1e3:.1f} ms per skill, {physics / n:.0f} physics steps each)"
+        f"Kitchen-v0 reset: {np.median(r) * 1e3:.2f} ms median, {r.max() * 1e3:.2f} ms max ({len(r)} resets)"
     )
+
+    one = vec_rate("dummy", args.envs, args.vec_steps, 1)
+    try:
+        many = vec_rate("workers", args.envs, args.vec_steps, args.workers)
+    except ImportError:  # a build without WorkerVecEnv
+        print(f"Kitchen-v0, {args.envs} envs, random skills, wall clock: 1 process {one:7.1f} skill steps/s")
+    else:
+        print(
+            f"Kitchen-v0, {args.envs} envs, random skills, wall clock: 1 process {one:7.1f} skill steps/s; "
+            f"{args.workers} workers (WorkerVecEnv) {many:7.1f} ({many / one:.2f}x)"
+        )
+    if not args.no_subproc:
+        sub = vec_rate("subproc", args.workers, args.vec_steps * args.envs // args.workers, 1)
+        print(
+            f"  SB3 SubprocVecEnv, {args.workers} envs in {args.workers} processes: {sub:7.1f} ({sub / one:.2f}x)"
+        )
+
+    busy, _ = low_level(args.low_steps, args.seed)
+    _, probe = low_level(args.low_steps, args.seed, probe=True)
+    assert probe is not None
+    physics, steps = probe.replay()
     print(
-        f"  physics-only time of the same {physics} steps: {ceiling:.2f} s -> env / physics = {wall / ceiling:.2f}x"
-    )
-    two = skills_two_workers(args.skills)
-    print(
-        f"Kitchen-v0, 2 workers (SubprocVecEnv, random skills): {two:7.1f} skill steps/s total ({two / (n / wall):.2f}x one process)"
-    )
-    lw, lphys = low_level(args.low_steps)
-    lceil = physics_only(lphys) if lphys else float("nan")
-    print(
-        f"KitchenLowLevel-v0: {args.low_steps / lw:7.1f} control steps/s; physics-only of its {lphys} steps "
-        f"{lceil:.2f} s -> {lw / lceil:.2f}x"
+        f"KitchenLowLevel-v0: {args.low_steps / busy:7.1f} control steps/s; physics-only of the same {steps} "
+        f"steps {physics:.2f} s -> env / physics = {busy / physics:.2f}x"
     )
 
 

@@ -232,6 +232,7 @@ class ArmIK:
         pairs = np.array(lim.geom_id_pairs, dtype=int).reshape(-1, 2)
         self._pairs = [(int(a), int(b)) for a, b in pairs]
         self._pair_bodies = [(int(m.geom_bodyid[a]), int(m.geom_bodyid[b])) for a, b in self._pairs]
+        self._pair_static = [int(m.body_weldid[b2]) == 0 for _, b2 in self._pair_bodies]
         self._fromto = np.zeros(6)
         self._normal = np.zeros(3)
         self._jac1 = np.zeros((3, m.nv))
@@ -299,10 +300,13 @@ class ArmIK:
             normal[:] = fromto[3:] - fromto[:3]
             mujoco.mju_normalize3(normal)
             b1, b2 = self._pair_bodies[idx]
-            mujoco.mj_jac(m, d, jac2, None, fromto[3:], b2)
             mujoco.mj_jac(m, d, jac1, None, fromto[:3], b1)
-            jac2 -= jac1
-            row = normal @ jac2
+            if self._pair_static[idx]:  # geom 2 is welded to the world: its Jacobian is zero
+                row = -(normal @ jac1)
+            else:
+                mujoco.mj_jac(m, d, jac2, None, fromto[3:], b2)
+                jac2 -= jac1
+                row = normal @ jac2
             h.append(gain * (dist - min_dist) / dt + relax if dist > min_dist else relax)
             rows.append(-row if dist >= 0 else row)
         if not rows:
