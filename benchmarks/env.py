@@ -146,14 +146,14 @@ def vec_rate(kind: str, n_envs: int, steps: int, workers: int) -> float:
     """Wall-clock skill steps/s of n_envs Kitchen-v0 envs with random skills."""
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-    from elden_kitchen.agent.explore.vec_env import WorkerVecEnv
-
     fns = [_make_kitchen] * n_envs
     if kind == "dummy":
         venv = DummyVecEnv(fns)
     elif kind == "subproc":
         venv = SubprocVecEnv(fns)
     else:
+        from elden_kitchen.agent.explore.vec_env import WorkerVecEnv
+
         venv = WorkerVecEnv(fns, workers=workers, preload=("elden_kitchen",))
     venv.seed(0)
     venv.reset()
