@@ -48,12 +48,11 @@ def work(remote: Any, parent_remote: Any, payload: bytes) -> None:
     """Serve commands on `remote` for the envs that `payload` (cloudpickled factories) builds."""
     parent_remote.close()
     one_thread()
+    failed: WorkerError | None = None
     try:
         envs = [fn() for fn in cloudpickle.loads(payload)]
     except Exception as e:  # reported at the parent's first command
         envs, failed = [], WorkerError(e)
-    else:
-        failed = None
     one_thread()  # a factory may have imported torch
     while True:
         try:

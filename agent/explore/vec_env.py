@@ -272,7 +272,9 @@ class WorkerVecEnv(VecEnv):
             for group in self.groups:
                 remote, work_remote = ctx.Pipe()
                 payload = cloudpickle.dumps([env_fns[i] for i in group])
-                p = ctx.Process(target=env_worker.work, args=(work_remote, remote, payload), daemon=True)
+                p = ctx.Process(  # type: ignore[attr-defined]
+                    target=env_worker.work, args=(work_remote, remote, payload), daemon=True
+                )
                 p.start()
                 work_remote.close()
                 self.remotes.append(remote)
