@@ -2,7 +2,8 @@
 
 `KitchenSim`, the arm controller and its IK keep live NumPy views into their `MjData`; a copy must bind
 its own views to its own data (a detached view would read a stale state and step differently), and
-must share nothing with the original. Checkpoints of training runs pickle the envs this way.
+must share nothing with the original. An env pickles as plain data (config, RNGs, the simulation's
+snapshot), so training checkpoints load it through their restricted unpickler.
 """
 
 from __future__ import annotations
@@ -90,3 +91,15 @@ def test_a_rendering_env_pickles_and_renders_again():
     assert np.array_equal(clone.render(), frame)
     env.close()
     clone.close()
+
+
+@pytest.mark.parametrize("env_id", list(ENVS))
+def test_a_pickled_env_loads_through_the_checkpoints_restricted_unpickler(env_id):
+    from elden_kitchen.agent.safe_pickle import loads
+
+    before, after = ENVS[env_id]
+    env = gym.make(env_id)
+    env.reset(seed=4)
+    _steps(env, before)
+    clone = loads(pickle.dumps(env, protocol=pickle.HIGHEST_PROTOCOL), trusted=("elden_kitchen",))
+    assert _equal(_steps(clone, after), _steps(env, after))

@@ -131,11 +131,44 @@ class _KitchenBase(gym.Env):
         self._broken = True  # until the first reset
         self._last_obs: dict[str, np.ndarray] | None = None
 
-    def __getstate__(self) -> dict:
-        # A renderer (an OpenGL context) cannot be pickled; the copy makes its own on its first render().
-        state = self.__dict__.copy()
-        state["_renderer"] = None
-        return state
+    # ------------------------------------------------------------------ pickling and copies
+    def _init_kwargs(self) -> dict[str, Any]:
+        """The keyword arguments that rebuild this env (its config's fields)."""
+        return {f.name: getattr(self.config, f.name) for f in fields(self.config)}
+
+    def _extra_state(self) -> dict[str, Any]:
+        return {}
+
+    def _set_extra_state(self, state: dict[str, Any]) -> None:
+        pass
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Plain data only (the config, the RNGs, the simulation's snapshot, the last observation):
+        a copy is rebuilt by `__init__` and set to it, so a pickle holds no MuJoCo or mink object and
+        a checkpoint's restricted unpickler (`agent.safe_pickle`) can load it. The renderer and the
+        `control_callbacks` (a recorder) are not carried over."""
+        return {
+            "render_mode": self.render_mode,
+            "kwargs": self._init_kwargs(),
+            "spec": self.spec,
+            "np_random": self._np_random,
+            "np_random_seed": self._np_random_seed,
+            "sim": None if self.sim.layout is None else self.sim.get_state(),
+            "sim_rng": self.sim._rng,
+            "broken": self._broken,
+            "last_obs": self._last_obs,
+            "extra": self._extra_state(),
+        }
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        type(self).__init__(self, render_mode=state["render_mode"], **state["kwargs"])  # type: ignore[misc]
+        self.spec = state["spec"]
+        self._np_random, self._np_random_seed = state["np_random"], state["np_random_seed"]
+        if state["sim"] is not None:
+            self.sim.set_state(state["sim"])
+        self.sim._rng = state["sim_rng"]
+        self._broken, self._last_obs = state["broken"], state["last_obs"]
+        self._set_extra_state(state["extra"])
 
     @property
     def model(self):
@@ -386,6 +419,12 @@ class KitchenEnv(_KitchenBase):
 
             self._labeller = CounterfactualLabeller(self.sim, self.skills, self.factor_spec, self.n_actions)
 
+    def _extra_state(self) -> dict[str, Any]:
+        return {"last_result": self.skills.last_result, "last_target": self.skills.last_target}
+
+    def _set_extra_state(self, state: dict[str, Any]) -> None:
+        self.skills.last_result, self.skills.last_target = state["last_result"], state["last_target"]
+
     def make_scripted_policy(self):
         """The oracle (`elden_kitchen.policy.ScriptedPolicy`) bound to this env's simulation:
         `policy(obs) -> skill index`; call `policy.reset()` after each `env.reset()`."""
@@ -533,6 +572,21 @@ class KitchenLowLevelEnv(_KitchenBase):
         self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
         self.skills = KitchenSkills(self.sim)
         self._yaw = 0.0
+        self._target = np.zeros(3)
+
+    def _init_kwargs(self) -> dict[str, Any]:
+        return {**super()._init_kwargs(), "max_speed": self.max_speed}
+
+    def _extra_state(self) -> dict[str, Any]:
+        # The IK reference carries over from step to step (`track`), unlike a skill's, which starts
+        # from the measured arm.
+        return {"yaw": self._yaw, "target": self._target.copy(), "ik_q": self.skills.controller.ik.cfg.q}
+
+    def _set_extra_state(self, state: dict[str, Any]) -> None:
+        self._yaw, self._target = state["yaw"], state["target"]
+        c = self.skills.controller
+        c.begin()  # the IK model's fixtures mirrored from the restored layout, the posture target set
+        c.ik.cfg.update(state["ik_q"])
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         self._reset_sim(seed, options)
