@@ -62,7 +62,7 @@ class IKParams:
     max_joint_speed: float = 2.0
     limit_gain: float = 0.95
     collision_min_distance: float = 0.002
-    collision_detection_distance: float = 0.06
+    collision_detection_distance: float = 0.1
     collision_gain: float = 0.85
 
     def __post_init__(self) -> None:
@@ -187,9 +187,6 @@ class ArmIK:
         self._target_set = False
         self._frame_stale = False  # the mink FrameTask's target lags `_target`
         self._jac = np.zeros((6, model.nv))
-        self._jac_pos, self._jac_rot = self._jac[:3], self._jac[3:]
-        self._site_xmat = self.cfg.data.site_xmat[self._site_id]  # views, valid for the data's lifetime
-        self._site_xpos = self.cfg.data.site_xpos[self._site_id]
         self._frame_cost = np.asarray(self.frame.cost, dtype=float)
         self._neg_cost_col = -self._frame_cost[:, None]
         self._error_scale = -self.frame.gain * self._frame_cost
@@ -202,9 +199,26 @@ class ArmIK:
         )
         self._post_c = self.posture.gain * self._post_cost**2  # posture part of c, per unit of q - q*
         self._post_diag = self._post_cost**2
-        self._qpos = self.cfg.data.qpos  # a view, valid for the configuration's lifetime
+        self._bind_views()
         self._reach_dt = -1.0
         self._reach = self._neg_reach = np.zeros(self._n)
+
+    _LIVE = ("_jac_pos", "_jac_rot", "_site_xmat", "_site_xpos", "_qpos")
+
+    def _bind_views(self) -> None:
+        self._jac_pos, self._jac_rot = self._jac[:3], self._jac[3:]
+        d = self.cfg.data
+        self._site_xmat = d.site_xmat[self._site_id]  # views, valid for the data's lifetime
+        self._site_xpos = d.site_xpos[self._site_id]
+        self._qpos = d.qpos
+
+    def __getstate__(self) -> dict:
+        # pickle and copy.deepcopy detach views from their base: the copy rebuilds its own.
+        return {k: v for k, v in self.__dict__.items() if k not in self._LIVE}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind_views()
 
     def _init_collision_gate(self) -> None:
         # mink culls pairs by bounding spheres; a counter top's is metres wide, so every arm geom would
@@ -218,6 +232,7 @@ class ArmIK:
         pairs = np.array(lim.geom_id_pairs, dtype=int).reshape(-1, 2)
         self._pairs = [(int(a), int(b)) for a, b in pairs]
         self._pair_bodies = [(int(m.geom_bodyid[a]), int(m.geom_bodyid[b])) for a, b in self._pairs]
+        self._pair_static = [int(m.body_weldid[b2]) == 0 for _, b2 in self._pair_bodies]
         self._fromto = np.zeros(6)
         self._normal = np.zeros(3)
         self._jac1 = np.zeros((3, m.nv))
@@ -285,10 +300,13 @@ class ArmIK:
             normal[:] = fromto[3:] - fromto[:3]
             mujoco.mju_normalize3(normal)
             b1, b2 = self._pair_bodies[idx]
-            mujoco.mj_jac(m, d, jac2, None, fromto[3:], b2)
             mujoco.mj_jac(m, d, jac1, None, fromto[:3], b1)
-            jac2 -= jac1
-            row = normal @ jac2
+            if self._pair_static[idx]:  # geom 2 is welded to the world: its Jacobian is zero
+                row = -(normal @ jac1)
+            else:
+                mujoco.mj_jac(m, d, jac2, None, fromto[3:], b2)
+                jac2 -= jac1
+                row = normal @ jac2
             h.append(gain * (dist - min_dist) / dt + relax if dist > min_dist else relax)
             rows.append(-row if dist >= 0 else row)
         if not rows:

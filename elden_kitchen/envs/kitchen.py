@@ -135,6 +135,45 @@ class _KitchenBase(gym.Env):
         self._broken = True  # until the first reset
         self._last_obs: dict[str, np.ndarray] | None = None
 
+    # ------------------------------------------------------------------ pickling and copies
+    def _init_kwargs(self) -> dict[str, Any]:
+        """The keyword arguments that rebuild this env (its config's fields)."""
+        return {f.name: getattr(self.config, f.name) for f in fields(self.config)}
+
+    def _extra_state(self) -> dict[str, Any]:
+        return {}
+
+    def _set_extra_state(self, state: dict[str, Any]) -> None:
+        pass
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Plain data only (the config, the RNGs, the simulation's snapshot, the last observation):
+        a copy is rebuilt by `__init__` and set to it, so a pickle holds no MuJoCo or mink object and
+        a checkpoint's restricted unpickler (`agent.safe_pickle`) can load it. The renderer and the
+        `control_callbacks` (a recorder) are not carried over."""
+        return {
+            "render_mode": self.render_mode,
+            "kwargs": self._init_kwargs(),
+            "spec": self.spec,
+            "np_random": self._np_random,
+            "np_random_seed": self._np_random_seed,
+            "sim": None if self.sim.layout is None else self.sim.get_state(),
+            "sim_rng": self.sim._rng,
+            "broken": self._broken,
+            "last_obs": self._last_obs,
+            "extra": self._extra_state(),
+        }
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        type(self).__init__(self, render_mode=state["render_mode"], **state["kwargs"])  # type: ignore[misc]
+        self.spec = state["spec"]
+        self._np_random, self._np_random_seed = state["np_random"], state["np_random_seed"]
+        if state["sim"] is not None:
+            self.sim.set_state(state["sim"])
+        self.sim._rng = state["sim_rng"]
+        self._broken, self._last_obs = state["broken"], state["last_obs"]
+        self._set_extra_state(state["extra"])
+
     @property
     def model(self):
         """The simulation's MjModel (read-only for users: the env edits it at reset and when butter melts)."""
@@ -272,8 +311,9 @@ class KitchenEnv(_KitchenBase):
     | 7      | drop               | lower the held object, release, retreat; empty hand: a short wait |
     | 8      | toggle             | press the switch's raised end; only with the hand above it       |
 
-    A skill whose precondition fails (or whose IK has no solution) is a failed skill: it only dwells
-    briefly, so repeating one is a way to wait. `info["skill"]` says what happened and why.
+    A skill whose precondition fails (or whose IK has no solution) is a failed skill that costs one
+    zero-motion control step (80 ms), as in the original; DROP with an empty hand is the way to wait
+    (a 0.24 s dwell). `info["skill"]` says what happened and why.
 
     ## Observation space: `Dict` keyed by factor (float32 `Box` each; categorical variables hold the
     class index)
@@ -376,6 +416,14 @@ class KitchenEnv(_KitchenBase):
       `objects_off_counter`); an object out of the room is a physics error (it used to run on, clipped);
       `reset(options=...)` rejects options instead of ignoring them. The id was kept: no episode that
       could still be solved changes.
+    - v0, revised before release (issue 13, "the kitchen at training speed"; the id is kept, as no
+      version was published): a failed precondition costs one zero-motion control step instead of a
+      0.5 s dwell; a deliberate wait (DROP with an empty hand, TOGGLE on a switch already past) dwells
+      0.24 s instead of 0.5 s; the arm moves faster within the Panda's limits (empty hand 1.0 m/s peak,
+      8 m/s^2; carrying 0.6 m/s, 1.5 m/s^2; lowering 0.5 m/s; short precise motions 0.2 m/s; switch
+      press 0.1 m/s; gripper 0.3 s to close) and travels 3 cm higher (clear of a pot on the burner at
+      speed); melt_time 5 -> 1.6 s and cook_time 6 -> 2.4 s keep the scripted solution at 33 skills
+      (25-40). A skill now takes ~0.7 s simulated on average instead of ~1.2 s.
     """
 
     ENV_ID = "Kitchen-v0"
@@ -410,6 +458,12 @@ class KitchenEnv(_KitchenBase):
         pads = self.skills.controller.pads
         touch = [any(pads_touching(pairs, pads, self.skills.objects[n].geoms)) for n in GRASPABLE]
         return np.asarray([held == n for n in GRASPABLE] + touch, np.float32)
+
+    def _extra_state(self) -> dict[str, Any]:
+        return {"last_result": self.skills.last_result, "last_target": self.skills.last_target}
+
+    def _set_extra_state(self, state: dict[str, Any]) -> None:
+        self.skills.last_result, self.skills.last_target = state["last_result"], state["last_target"]
 
     def make_scripted_policy(self):
         """The oracle (`elden_kitchen.policy.ScriptedPolicy`) bound to this env's simulation:
@@ -559,6 +613,21 @@ class KitchenLowLevelEnv(_KitchenBase):
         self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
         self.skills = KitchenSkills(self.sim)
         self._yaw = 0.0
+        self._target = np.zeros(3)
+
+    def _init_kwargs(self) -> dict[str, Any]:
+        return {**super()._init_kwargs(), "max_speed": self.max_speed}
+
+    def _extra_state(self) -> dict[str, Any]:
+        # The IK reference carries over from step to step (`track`), unlike a skill's, which starts
+        # from the measured arm.
+        return {"yaw": self._yaw, "target": self._target.copy(), "ik_q": self.skills.controller.ik.cfg.q}
+
+    def _set_extra_state(self, state: dict[str, Any]) -> None:
+        self._yaw, self._target = state["yaw"], state["target"]
+        c = self.skills.controller
+        c.begin()  # the IK model's fixtures mirrored from the restored layout, the posture target set
+        c.ik.cfg.update(state["ik_q"])
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         self._reset_sim(seed, options)
