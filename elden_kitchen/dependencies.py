@@ -8,14 +8,19 @@ marks child <- parent (factor level) when:
    carrier (the butter in a lifted pot: `butter <- pot`, not `pot <- butter`). The fingers belong to
    both `gripper` and `eef` (they ride on the hand); the arm and hand to `eef`, whose weight is the whole
    arm's, so the servo-driven arm is not "moved" by what it holds; the counter and floor to no factor.
-   A carried object gets `object <- eef, gripper`. The gripper's opening is set by what its fingers
-   close on: `gripper <- X` when X touches the fingers while the opening changes.
+   A carried object gets `object <- eef, gripper`. A finger contact is the gripper's (the opening's)
+   doing only when its force lies mostly along the fingers' slide axis (`SQUEEZE_FRACTION`): a squeeze,
+   which the finger servo sets; a press with the closed fingers' tips or faces across that axis is
+   carried by the hand alone (`switch <- eef`, not `switch <- gripper`). The gripper's opening is set
+   by what its fingers close on: `gripper <- X` when X squeezes the fingers while the opening changes.
 2. **weld**: the melted butter is welded to the pot; while welded and moving, `butter <- pot`.
 3. **action**: the action drives the arm: `eef <- action` when the end effector moved, `gripper <- action`
    when the opening changed.
-4. **targeting**: a skill reports which factors' poses set its motion (MOVE_TO butter reads the butter);
-   `eef <- target` when the end effector moved, and `object <- target` for an object carried in the hand
-   (the butter brought above the pot depends on where the pot is).
+4. **targeting**: a skill reports which factors set its motion (MOVE_TO butter reads the butter; MOVE_TO
+   switch and TOGGLE read the switch and the stove's latch, which picks the end to press);
+   `eef <- target` when the end effector moved, and `object <- target` for an object whose motion the
+   goal sets (carried in the hand: the butter brought above the pot depends on where the pot is; the
+   rocker a toggle presses).
 5. **state machines**, compared step by step: stove on/heat changed -> `stove <- switch`; melt progressed
    -> `butter <- pot, stove, switch`; cook progressed or the status changed -> `meatball <- butter, pot,
    stove, switch`.
@@ -49,6 +54,7 @@ TURN_SPEED = 5e-2  # [rad/s]
 SCALAR_RATE = 2.5e-3  # gripper opening [m/s], switch angle [rad/s]
 CHANGE_EPS = 1e-9  # melt, cook, heat: any change
 FORCE_FRACTION = 0.2  # of the child's weight: the least net contact force that counts as pushing it
+SQUEEZE_FRACTION = 0.5  # of a finger contact's force along the slide axis, for it to be the gripper's
 
 
 def _geom_factor_masks(sim: KitchenSim) -> np.ndarray:
@@ -110,6 +116,8 @@ class DependencyTracker:
             ]
         )
         self._fingers = (int(ids.finger_qpos[0]), int(ids.finger_qpos[1]))
+        self._finger_joint = int(ids.finger_joints[0])
+        self._is_finger = (self._mask & (1 << F["gripper"])) != 0  # (ngeom,) finger geoms
 
     # ------------------------------------------------------------------ per-step measurement
     def _poses(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -200,12 +208,19 @@ class DependencyTracker:
         on_2 = np.einsum("ij,ijk->ik", local, d.contact.frame[keep].reshape(-1, 3, 3))  # (k, 3) world
         A = (m1[keep, None] >> self._shift) & 1  # (k, N) factors of geom1
         B = (m2[keep, None] >> self._shift) & 1
+        gr = F["gripper"]
+        finger = self._is_finger[geoms[keep, 0]] | self._is_finger[geoms[keep, 1]]
+        if finger.any():
+            # A finger contact is the opening's doing only as a squeeze (force along the slide axis).
+            along = np.abs(on_2 @ d.xaxis[self._finger_joint])
+            across = finger & ~(along > SQUEEZE_FRACTION * np.linalg.norm(on_2, axis=1))
+            A[across, gr] = 0
+            B[across, gr] = 0
         # force[c, p]: net force on factor c from factor p (geom2's side gets +on_2, geom1's side -on_2)
         force = np.einsum("ic,ip,ik->cpk", B, A, on_2) - np.einsum("ic,ip,ik->cpk", A, B, on_2)
         pushed = np.linalg.norm(force, axis=2) > self._min_force[:, None]
         pushed[self._diag] = False
         self._edges[:, :N] |= pushed & moved[:, None]
-        gr = F["gripper"]
         if moved[gr]:
             touch = (B[:, gr] @ A + A[:, gr] @ B) > 0  # factors touching the fingers
             touch[gr] = False

@@ -132,3 +132,30 @@ def test_restoring_a_snapshot_repeats_the_skill_exactly():
     env._last_obs = obs
     b, *_ = env.step(0)
     assert all(np.array_equal(a[k], b[k]) for k in a)
+
+
+def test_a_press_with_the_closed_fingers_is_the_hands_doing_a_squeeze_the_grippers():
+    """Rule fixes found by the counterfactual labels (docs/results/label_agreement.md). The toggle presses the rocker with both pads of the closed hand, across the fingers' slide axis:
+    the opening plays no part (the counterfactual labels agree), so switch <- eef but not <- gripper,
+    and the switch does not set the opening. A grasp squeezes along that axis: both edges stay."""
+    from test_sim import LAYOUT
+
+    from elden_kitchen.dependencies import F
+    from elden_kitchen.kitchen_skills import GRASP, MOVE_TO_BUTTER, MOVE_TO_SWITCH, TOGGLE
+
+    env = gym.make("elden_kitchen/Kitchen-v0").unwrapped
+    env.reset(seed=0)
+    env.sim.reset(layout=LAYOUT)
+    env._last_obs = env._observe(fresh=True)
+    deps = env.step(MOVE_TO_SWITCH)[4]["local_dependencies"]
+    sw, gr, eef, st = F["switch"], F["gripper"], F["eef"], F["stove"]
+    # the latch (stove.on) picks the end of the rocker the hand goes to and presses
+    assert deps[eef, sw] and deps[eef, st]
+    deps = env.step(TOGGLE)[4]["local_dependencies"]
+    assert env.sim.state.stove_on
+    assert deps[sw, eef] and not deps[sw, gr] and not deps[gr, sw]
+    assert deps[sw, st] and deps[eef, st]
+    env.step(MOVE_TO_BUTTER)
+    deps = env.step(GRASP)[4]["local_dependencies"]
+    assert env.skills.held() == "butter"
+    assert deps[F["butter"], gr] and deps[gr, F["butter"]]

@@ -318,7 +318,9 @@ class KitchenEnv(_KitchenBase):
     simulation during the skill (see `elden_kitchen.dependencies`): contact between factors' bodies
     while the child moves (the fingers count as eef and gripper), the melted butter's weld to the pot,
     the action driving eef and gripper when they move, the factor a skill's motion targets
-    (`eef <- butter` for move_to_butter; a carried object gets the same edge), and the cooking state machines (melt <- pot, stove, switch;
+    (`eef <- butter` for move_to_butter; a carried object gets the same edge; move_to_switch and
+    toggle also read the stove's latch, which picks the end of the rocker to press, so `eef <- stove`
+    and, for a toggle that moved the rocker, `switch <- stove`), and the cooking state machines (melt <- pot, stove, switch;
     cook <- butter, pot, stove, switch; stove <- switch). Self edges are False. With
     `variable_level=True`, `local_dependencies_variables` (D, D + 1) too. After a MuJoCo instability
     the episode ends with `info["physics_error"]`; `reset()` starts cleanly.
@@ -328,7 +330,7 @@ class KitchenEnv(_KitchenBase):
     saved pre-step state, each parent is intervened on and the skill re-run; child j <- parent i when
     any valid intervention of i changes j's next value beyond the tolerance. Interventions: positions
     shifted 1 cm and 4 cm horizontally (eef through the arm's joints; fixtures by their frame), the
-    gripper opening by 5 and 20 mm, the switch angle by 0.02 and 0.4 rad toward the other side, melt and
+    gripper opening by 5 and 20 mm, the switch angle by 0.02 and 0.5 rad toward the other side (across the latch's band), melt and
     heat by 0.02 and 0.2 (and the butter to melted), every other class of the categorical variables
     (stove on, meatball status), and the action: every other skill. An intervention that makes a moved
     body penetrate another more than 1 mm deeper is rejected (the next direction is tried); a held
@@ -415,11 +417,13 @@ class KitchenEnv(_KitchenBase):
 
         if index in MOVE_TARGETS:
             t = MOVE_TARGETS[index]
+            if t == "switch":  # the latch (the stove's `on`) decides which end of the rocker to aim at
+                return ("switch", "stove")
             return ("pot",) if t == "pot_handle" else (t,)
         if index == GRASP:
             return (held_after,) if held_after else ()
         if index == TOGGLE:
-            return ("switch",)
+            return ("switch", "stove")
         return ()
 
     def step(self, action: Any):
@@ -438,9 +442,11 @@ class KitchenEnv(_KitchenBase):
         obs = self._observe()
         if not all(np.isfinite(v).all() for v in obs.values()):
             return self._physics_error(PhysicsError("non-finite state after the skill"), obs_before)
+        # what the goal moves besides the hand: what it carries, the rocker a toggle presses
+        pressed = ("switch",) if self.skill_names[index] == "toggle" else ()
         deps = self._tracker.matrix(
             self._targets(index, held_before, self.skills.held()),
-            carried=(held_before,) if held_before else (),
+            carried=(held_before,) if held_before else pressed,
         )
         rules = deps
         if self._labeller is not None and before is not None:
