@@ -18,7 +18,7 @@ action, same labels)
 | meatball | position shifts; status: each other class (cooked sets cook 1, raw caps cook below 1, overcooked keeps it) |
 | pot      | position shifts |
 | stove    | position shifts (a fixture: its frame moves); on: the other class; heat: progress shifts |
-| switch   | position shifts (a fixture); angle: `ANGLE_SHIFTS` (0.02, 0.4 rad) toward the other side, within the hinge range (the large one crosses the latch's 0.3 rad hysteresis band) |
+| switch   | position shifts (a fixture); angle: `ANGLE_SHIFTS` (0.02, 0.5 rad) toward the other side, within the hinge range (the large one crosses the latch's hysteresis band from anywhere) |
 | action   | every other skill |
 
 A position shift tries the directions +x, +y, -x, -y (world) in turn and takes the first one that is
@@ -85,9 +85,10 @@ GRIPPER_SHIFTS = (0.005, 0.02)
 """Gripper opening shifts: small and large [m]."""
 PROGRESS_SHIFTS = (0.02, 0.2)
 """Shifts of melt and heat progress [1]."""
-ANGLE_SHIFTS = (0.02, 0.4)
+ANGLE_SHIFTS = (0.02, 0.5)
 """Switch angle shifts toward the other side [rad]: the large one crosses the latch's hysteresis band
-(0.3 rad wide) from any resting angle, as the switch's function is to flip it."""
+(+-0.15 rad) from any resting angle, the hinge's limits (+-0.3, where TOGGLE leaves it) included, as
+the switch's function is to flip it."""
 PENETRATION = 1e-3
 """Extra penetration of a moved geom that makes an intervention invalid [m]."""
 DIRECTIONS = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (-1.0, 0.0, 0.0), (0.0, -1.0, 0.0))

@@ -210,3 +210,16 @@ def test_tolerances_are_far_above_the_noise_of_an_unrelated_intervention():
     assert cf is not None
     for k in ("eef", "gripper", "butter", "pot"):
         assert np.abs(cf[k] - factual[k]).max() < 1e-3 * TOLERANCES["pos"]
+
+
+@pytest.mark.parametrize("angle", [0.3, -0.3, 0.0])
+def test_the_large_switch_shift_crosses_the_latch_band_even_from_the_hinge_limits(angle):
+    env = _env()
+    sim, lab = env.sim, env._labeller
+    set_switch(sim, angle)  # TOGGLE leaves the rocker at a limit
+    before = sim.get_state()
+    iv = next(i for i in lab.interventions(before, DROP) if i.name == "angle large")
+    assert iv.apply(lab)
+    new, c = float(sim.data.qpos[sim.ids.switch_qpos]), sim.cooking
+    assert new <= c.switch_off_angle if angle >= 0 else new >= c.switch_on_angle
+    assert sim.state == before.cooking  # the latch follows during the skill, not at the write

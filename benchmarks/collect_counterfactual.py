@@ -1,0 +1,89 @@
+"""Collect a counterfactual-labelled Kitchen-v0 dataset in chunks, so a long collection keeps its work.
+
+Each chunk k is `agent.collect.collect("elden_kitchen/Kitchen-v0", seed=seed + k, ...)` with
+`labels="counterfactual"` (the collector eval-detection uses), saved as `<out>.chunk<k>.npz`; chunks
+already on disk are kept. `--merge` joins every chunk found into `<out>` (episodes renumbered), ready
+for `elden-kitchen eval-detection --data <out>`.
+
+    MUJOCO_GL=egl .venv/bin/python benchmarks/collect_counterfactual.py --out runs/cf/kitchen_cf.npz --chunks 8 --chunk 200
+    .venv/bin/python benchmarks/collect_counterfactual.py --out runs/cf/kitchen_cf.npz --merge
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import re
+import time
+from pathlib import Path
+
+import numpy as np
+
+import elden_kitchen  # noqa: F401
+from elden_kitchen.agent.collect import collect
+from elden_kitchen.agent.data import TransitionDataset
+
+
+def _chunk_path(out: Path, k: int) -> Path:
+    return out.with_name(f"{out.stem}.chunk{k}.npz")
+
+
+def merge(out: Path) -> TransitionDataset:
+    paths = sorted(
+        glob.glob(str(out.with_name(f"{out.stem}.chunk*.npz"))),
+        key=lambda p: int(re.findall(r"chunk(\d+)", p)[-1]),
+    )
+    if not paths:
+        raise SystemExit(f"no chunks {out.stem}.chunk*.npz beside {out}")
+    parts = [TransitionDataset.load(p) for p in paths]
+    offset, episodes = 0, []
+    for d in parts:
+        episodes.append(d.episode + offset)
+        offset += int(d.episode.max()) + 1
+    meta = dict(parts[0].meta)
+    meta.update(chunks=len(parts), seeds=[d.meta.get("seed") for d in parts], episodes=offset)
+    data = TransitionDataset.from_arrays(
+        parts[0].spec_dict,
+        np.concatenate([d.obs for d in parts]),
+        np.concatenate([d.action for d in parts]),
+        np.concatenate([d.next_obs for d in parts]),
+        np.concatenate([d.deps for d in parts]),
+        np.concatenate(episodes),
+        meta,
+    )
+    data.save(out)
+    print(f"merged {len(parts)} chunks, {len(data)} transitions, {offset} episodes -> {out}")
+    return data
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--chunks", type=int, default=4)
+    ap.add_argument("--chunk", type=int, default=250, help="transitions per chunk")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--random-fraction", type=float, default=0.2)
+    ap.add_argument("--merge", action="store_true", help="only merge the chunks on disk")
+    args = ap.parse_args()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    if not args.merge:
+        for k in range(args.chunks):
+            path = _chunk_path(args.out, k)
+            if path.exists():
+                continue
+            t0 = time.time()
+            collect(
+                "elden_kitchen/Kitchen-v0",
+                max_transitions=args.chunk,
+                random_fraction=args.random_fraction,
+                seed=args.seed + k,
+                progress=False,
+                out=str(path),
+                env_kwargs={"labels": "counterfactual"},
+            )
+            print(f"chunk {k}: {args.chunk} transitions in {time.time() - t0:.0f} s -> {path}", flush=True)
+    merge(args.out)
+
+
+if __name__ == "__main__":
+    main()
