@@ -64,6 +64,7 @@ CASES = [
     (["sweep", "--out", "file.txt"], "is a file, not a folder"),
     (["replay", "missing.rrd"], "no recording"),
     (["replay", "file.txt"], "cannot read"),
+    (["replay", "file.txt", "--viewer", "always"], "--viewer always needs a display"),
     (["nonsense"], "unknown command"),
 ]
 
@@ -91,7 +92,9 @@ def _one_error(lines: list[str], fragment: str) -> None:
 
 
 @pytest.fixture
-def workdir(tmp_path):
+def workdir(tmp_path, monkeypatch):
+    for var in ("DISPLAY", "WAYLAND_DISPLAY"):  # headless, as the CLI's users run it
+        monkeypatch.delenv(var, raising=False)
     (tmp_path / "file.txt").write_text("not a recording, not a folder")
     (tmp_path / "folder").mkdir()
     (tmp_path / "ckpt").mkdir()

@@ -9,6 +9,7 @@ import sys
 from dataclasses import dataclass, field
 from typing import Literal
 
+from ..errors import ConfigError
 from ..recording import rerun_module
 from ..rrd import Rrd, format_summary
 
@@ -29,6 +30,11 @@ def has_display() -> bool:
 
 
 def run(config: Config) -> int:
+    if config.viewer == "always" and not has_display():
+        raise ConfigError(
+            "--viewer always needs a display and there is none (DISPLAY and WAYLAND_DISPLAY are unset); "
+            "use --viewer never here, or open the file with `rerun` on a machine with a display"
+        )
     rerun_module("replay")
     summary = Rrd(config.path).summary()
     print(json.dumps(summary, indent=2) if config.json else format_summary(summary))
