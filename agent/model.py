@@ -180,7 +180,6 @@ class ChannelMLP(nn.Module):
     ):
         super().__init__()
         lead = (e, n) if tokens is None else (e, n, tokens)
-        self.per_token = tokens is not None
         self.last_relu = last_relu
         self.weights = nn.ParameterList(
             [_uniform(gen, (*lead, a, b), a) for a, b in itertools.pairwise(sizes)]
@@ -204,19 +203,6 @@ class ChannelMLP(nn.Module):
             x = torch.baddbmm(
                 b.reshape(g, 1, -1), x.reshape(g, -1, shape[-1]), w.reshape(g, *w.shape[-2:])
             ).view(*shape[:-1], w.shape[-1])
-            if k < last or self.last_relu:
-                x = torch.relu(x)
-        return x
-
-    def forward(self, x: Tensor) -> Tensor:  # (E, B, N, T, F) -> (E, B, N, T, F')
-        last = len(self.weights) - 1
-        for k, (w, b) in enumerate(zip(self.weights, self.biases)):
-            if k == 0 and self.in_mask is not None:
-                w = w * self.in_mask
-            if self.per_token:
-                x = torch.einsum("ebntf,entfh->ebnth", x, w) + b[:, None]
-            else:
-                x = torch.einsum("ebntf,enfh->ebnth", x, w) + b[:, None, :, None]
             if k < last or self.last_relu:
                 x = torch.relu(x)
         return x
@@ -347,8 +333,8 @@ class EnsembleNet(nn.Module):
         self.register_buffer("diag", torch.arange(n), persistent=False)
 
     def features(self, x: Tensor) -> Tensor:
-        """x (E, B, N, T, Dmax) -> encoder features g (E, B, N, T, F)."""
-        return self.encoder(x)
+        """x (E, B, N, T, Dmax) -> encoder features g (E, B, N, T, F) (the channel-major path, permuted)."""
+        return self._features_cm(x).permute(0, 3, 1, 2, 4)
 
     def head(
         self,
@@ -358,24 +344,9 @@ class EnsembleNet(nn.Module):
         bias_read: Tensor | None = None,
         need_weights: bool = False,
     ) -> NetOutput:
-        """Features -> outputs. feature_scale (E, B, N, T) multiplies each token's feature;
-        bias_self (E, B, N, T, T) and bias_read (E, B, N, 1, T) are added to attention logits."""
-        if feature_scale is not None:
-            g = g * feature_scale.unsqueeze(-1)
-        h = g
-        weights = []
-        for attn, mlp in zip(self.self_attn, self.self_mlp):
-            a, w = attn(h, h, bias_self)
-            h = h + a
-            h = h + mlp(h)
-            if need_weights:
-                weights.append(w)
-        hq = h[:, :, self.diag, self.diag].unsqueeze(-2)  # (E, B, N, 1, F): factor j's own token
-        r, wr = self.readout(hq, h, bias_read)
-        z = hq + r
-        z = (z + self.read_mlp(z)).squeeze(-2)
-        raw = torch.einsum("ebnf,enfo->ebno", z, self.w_head) + self.b_head[:, None]
-        return NetOutput(raw * self.out_mask, weights, wr if need_weights else None)
+        """Features g (E, B, N, T, F) -> outputs. feature_scale (E, B, N, T) multiplies each token's
+        feature; bias_self (E, B, N, T, T) and bias_read (E, B, N, 1, T) are added to attention logits."""
+        return self._head_cm(g.permute(0, 2, 3, 1, 4), feature_scale, bias_self, bias_read, need_weights)
 
     def forward(self, x: Tensor, **kw: Any) -> NetOutput:
         """x (E, B, N, T, Dmax) per channel, or (E, B, T, Dmax) shared by every channel."""
