@@ -43,8 +43,8 @@ def policy_observation(
     "features", the space of the env wrapped in `policy_obs.PolicyExtras`, whose extra keys it
     reads, and `spec` the env's own factor spec, whose declared bounds it normalizes by).
 
-    Every reader of a trained policy goes through here; a new encoding is one more case here
-    (and the same choice in training's wrapper)."""
+    Training and every reader of a trained policy go through here; a new encoding is one more
+    case here."""
     if config.policy_obs == "features":
         return PolicyFeatures(spec, extras_of(raw_space) if raw_space is not None else {})
     return PolicyObservation(SpecView.of(spec), onehot=config.policy_obs == "onehot", raw_space=raw_space)

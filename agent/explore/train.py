@@ -44,6 +44,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from gymnasium import spaces
 from stable_baselines3 import PPO
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.monitor import Monitor
@@ -60,7 +61,8 @@ from .callback import DynamicsCallback, RolloutHook
 from .checkpoint import capture_rng, load_checkpoint, restore_rng, save_checkpoint
 from .config import TrainConfig
 from .learner import DynamicsLearner
-from .policy_obs import PolicyExtras, PolicyFeatures, extras_of
+from .policy import policy_observation
+from .policy_obs import PolicyExtras
 from .ppo_file import load_ppo, ppo_state
 from .runlog import CsvLog, plot_run
 from .vec_env import IntrinsicRewardVecEnv, WorkerVecEnv
@@ -217,12 +219,11 @@ class Run:
         self.spec = SpecView.of(spec)
         self.spec_dict = spec_to_dict(spec)
         self.learner = DynamicsLearner(spec, config) if config.uses_model else None
-        encoder = None
-        if config.policy_obs == "features":
-            encoder = PolicyFeatures(spec, extras_of(self.raw_venv.observation_space))
+        space = self.raw_venv.observation_space
+        encoder = policy_observation(config, spec, space if isinstance(space, spaces.Dict) else None)
         self.venv = IntrinsicRewardVecEnv(
-            self.raw_venv, spec, self.learner, config.intrinsic_coef, onehot=config.policy_obs == "onehot",
-            centre=config.intrinsic_centre, encoder=encoder,
+            self.raw_venv, spec, self.learner, config.intrinsic_coef, centre=config.intrinsic_centre,
+            encoder=encoder,
         )  # fmt: skip
         self.log = CsvLog(self.out / "progress.csv")
         self.resumed_from: int | None = None
