@@ -2,7 +2,9 @@
 
 `DynamicsConfig()` is Table 2's Kitchen column with a training budget that fits this machine;
 `DynamicsConfig.grid()` is the Thawing/CarWash column; `.with_paper_budget()` restores the paper's
-500K batches. Annealing windows are fractions of the training budget, so the paper's 100k -> 200k
+500K batches. `kitchen_cpu()` / `grid_cpu()` are the same columns at width 32 with the penalty on
+every 4th step: about a tenth / a third of a Table 2 step on one CPU core, and eval-detection's
+default (`--preset kitchen-cpu`), because width 32 matched Table 2's width 128 on the kitchen. Annealing windows are fractions of the training budget, so the paper's 100k -> 200k
 (Kitchen) and 50k -> 100k (grid) of 500K batches are recovered exactly and a shorter run anneals
 in the same proportion instead of never reaching its penalty.
 """
@@ -92,6 +94,16 @@ def _positive_sizes(name: str, sizes: tuple[int, ...]) -> None:
         raise AgentConfigError(f"{name} must be a non-empty tuple of layer widths >= 1, got {sizes}")
 
 
+def _cpu_overrides(width: int) -> dict[str, Any]:
+    return dict(
+        encoder_mlp=(width, width),
+        attn_dim=width // 4,
+        attn_out=width,
+        post_attn_mlp=(width, width),
+        penalty_every=4,
+    )
+
+
 @dataclass(frozen=True)
 class DynamicsConfig:
     """The ELDEN dynamics ensemble and its training.
@@ -132,6 +144,13 @@ class DynamicsConfig:
     penalty_batch: int = field(
         default=8,
         metadata={"help": "samples per member on which the penalty is evaluated (0 = the whole batch)"},
+    )
+    penalty_every: int = field(
+        default=1,
+        metadata={
+            "help": "steps between penalized steps; a penalized step weighs the penalty this many "
+            "times, so the expected gradient is unchanged (1 = every step)"
+        },
     )
     mixup_alpha: float = field(
         default=0.0, metadata={"help": "mixup Beta(alpha, alpha) parameter; 0 turns mixup off"}
@@ -175,6 +194,8 @@ class DynamicsConfig:
         for name in ("ensemble_size", "attn_heads", "attn_dim", "attn_out", "n_self_attn", "batch_size"):
             if int(getattr(self, name)) < 1:
                 raise AgentConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.penalty_every < 1:
+            raise AgentConfigError(f"penalty_every must be >= 1 (1 = every step), got {self.penalty_every}")
         if self.penalty_batch < 0:
             raise AgentConfigError(f"penalty_batch must be >= 0 (0 = whole batch), got {self.penalty_batch}")
         if self.n_batches < 0:
@@ -231,6 +252,21 @@ class DynamicsConfig:
         )
         base.update(overrides)
         return cls(**base)
+
+    @classmethod
+    def kitchen_cpu(cls, **overrides: Any) -> DynamicsConfig:
+        """The Kitchen column at width 32 (k/q/v 8) with the penalty on every 4th step (weighted 4x),
+        and 10x the default budget: eval-detection's Kitchen default on CPU. Width 32 matched width
+        128's kitchen ROC AUC at equal batches (0.737 vs 0.733, the science audit's E5), and a step
+        costs about a tenth (`benchmarks/dyn_throughput.py`), so the same wall time buys 10x the
+        batches."""
+        return cls.kitchen(**{**_cpu_overrides(32), "n_batches": 20_000, **overrides})
+
+    @classmethod
+    def grid_cpu(cls, **overrides: Any) -> DynamicsConfig:
+        """The grid column at width 32 (k/q/v 8), the penalty on every 4th step, 5x the default
+        budget: the Thawing/CarWash counterpart of `kitchen_cpu`."""
+        return cls.grid(**{**_cpu_overrides(32), "n_batches": 10_000, **overrides})
 
     def with_paper_budget(self) -> DynamicsConfig:
         """The same model trained for the paper's 500K batches."""

@@ -109,7 +109,11 @@ class Elden(DetectionMethod):
 
     def loss(self, x: Tensor, targets: Targets, ctx: StepContext) -> tuple[Tensor, dict[str, float]]:
         cfg = self.config
-        lam = cfg.lam_schedule(ctx.n_batches)(ctx.step)
+        lam_now = cfg.lam_schedule(ctx.n_batches)(ctx.step)
+        # Every penalty_every-th step carries the penalty, weighted penalty_every times: the same
+        # expected gradient for a fraction of its double backward.
+        every = cfg.penalty_every
+        lam = lam_now * every if ctx.step % every == 0 else 0.0
         pen: Tensor | float = 0.0
         pb = cfg.penalty_batch
         shared = lam > 0 and cfg.mixup_alpha == 0 and (pb == 0 or pb >= x.shape[1])
@@ -128,7 +132,10 @@ class Elden(DetectionMethod):
         loss = total + lam * pen
         e = cfg.ensemble_size
         pen_v = float(pen.detach()) if isinstance(pen, Tensor) else pen
-        return loss, {"nll": float(total.detach()) / e, "penalty": pen_v / e, "lam": lam}
+        stats = {"nll": float(total.detach()) / e, "lam": lam_now}
+        if lam > 0:  # steps without the penalty leave its running mean alone
+            stats["penalty"] = pen_v / e
+        return loss, stats
 
     def member_scores(self, obs: Any, action: Any, next_obs: Any = None) -> Tensor:
         return dependency_scores(self.model, obs, action)

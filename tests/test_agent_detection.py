@@ -28,6 +28,7 @@ def test_elden_and_pcmi_recover_the_synthetic_local_graph():
         batch_size=64,
         lr=1e-3,
         n_batches=1000,
+        penalty_every=4,  # as eval-detection's default preset
     )
     res = run_detection(
         data, DetectionConfig(methods=("elden", "pcmi", "attn"), dynamics=dyn), progress=False
@@ -112,6 +113,15 @@ def test_eval_detection_rejects_bad_flags(tmp_path, capsys):
     assert "no dataset file" in capsys.readouterr().err
     assert main(["eval-detection", "--env", "synthetic", "--methods", "cdl"]) == 2
     assert "unknown methods ['cdl']; valid methods: elden, pcmi" in capsys.readouterr().err
+
+
+def test_eval_detection_defaults_to_the_cpu_preset():
+    from elden_kitchen.commands.eval_detection import _PRESETS, Config
+
+    assert Config(env="synthetic").preset == "kitchen-cpu"
+    built = {k: getattr(DynamicsConfig, v)() for k, v in _PRESETS.items()}
+    assert built["kitchen-cpu"] == DynamicsConfig.kitchen_cpu() and built["grid"] == DynamicsConfig.grid()
+    assert built["kitchen-cpu"].attn_out == 32 and built["kitchen"].attn_out == 128
 
 
 def test_eval_detection_labels_are_kitchen_only_and_counterfactual_by_default(capsys):

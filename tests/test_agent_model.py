@@ -10,7 +10,7 @@ from elden_kitchen.agent.errors import AgentConfigError
 from elden_kitchen.agent.graph import input_jacobian
 from elden_kitchen.agent.method import Elden
 from elden_kitchen.agent.model import EnsembleDynamics
-from elden_kitchen.agent.training import Trainer, jacobian_penalty
+from elden_kitchen.agent.training import StepContext, Trainer, jacobian_penalty
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
@@ -111,6 +111,26 @@ def test_a_step_updates_the_weights_and_uses_the_penalty():
     assert any(not torch.equal(a, b) for a, b in zip(before, method.parameters()))
 
 
+def test_the_penalty_every_kth_step_weighs_k_times_and_skips_the_others():
+    method, _, x, targets = _trainer()
+    sparse, _, _, _ = _trainer(penalty_every=4)
+    sparse.model.load_state_dict(method.model.state_dict())
+    ctx = lambda step: StepContext(step, 10, np.random.default_rng(0), torch.Generator().manual_seed(0))  # noqa: E731
+    loss1, s1 = method.loss(x, targets, ctx(0))
+    loss4, s4 = sparse.loss(x, targets, ctx(0))
+    assert s4["penalty"] == pytest.approx(s1["penalty"]) and s4["lam"] == s1["lam"] == pytest.approx(1e-2)
+    e = method.config.ensemble_size
+    pen = s1["penalty"] * e * 1e-2  # lam * penalty, summed over members
+    assert float(loss1.detach()) == pytest.approx(s1["nll"] * e + pen, rel=1e-5)
+    assert float(loss4.detach()) == pytest.approx(s1["nll"] * e + 4 * pen, rel=1e-5)
+    for step in (1, 2, 3):  # no penalty: the loss is the NLL alone and no penalty is reported
+        loss, stats = sparse.loss(x, targets, ctx(step))
+        assert "penalty" not in stats and float(loss.detach()) == pytest.approx(stats["nll"] * e, rel=1e-6)
+    assert "penalty" in sparse.loss(x, targets, ctx(8))[1]
+    with pytest.raises(AgentConfigError, match="penalty_every must be >= 1 \\(1 = every step\\), got 0"):
+        DynamicsConfig(penalty_every=0)
+
+
 def test_a_non_finite_loss_is_skipped_and_leaves_the_weights_untouched():
     method, trainer, x, targets = _trainer()
     trainer.step(x, targets)  # Adam state exists
@@ -165,6 +185,11 @@ def test_config_presets_follow_table_2_and_validate():
     g = DynamicsConfig.grid().with_paper_budget()
     assert (g.encoder_mlp, g.attn_dim, g.attn_out, g.mixup_alpha) == ((64, 64), 16, 64, 1.0)
     assert (g.lam_schedule().start, g.lam_schedule().end) == (50_000, 100_000)
+    cpu = DynamicsConfig.kitchen_cpu()  # eval-detection's default: width 32, penalty every 4th step
+    assert (cpu.encoder_mlp, cpu.attn_dim, cpu.attn_out, cpu.post_attn_mlp) == ((32, 32), 8, 32, (32, 32))
+    assert (cpu.penalty_every, cpu.n_batches, cpu.lam, cpu.lam_anneal) == (4, 20_000, k.lam, k.lam_anneal)
+    gc = DynamicsConfig.grid_cpu(n_batches=7)
+    assert (gc.attn_out, gc.mixup_alpha, gc.penalty_every, gc.n_batches) == (32, 1.0, 4, 7)
     sched = LinearSchedule(10, 20, 1.0)
     assert [sched(t) for t in (0, 10, 15, 20, 30)] == [0.0, 0.0, 0.5, 1.0, 1.0]
     with pytest.raises(AgentConfigError, match="encoder_mlp\\[-1\\] == attn_out == post_attn_mlp\\[-1\\]"):

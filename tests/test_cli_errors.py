@@ -56,6 +56,10 @@ CASES = [
     (["eval-detection", "--env", "synthetic", "--seed", "-1"], "--seed"),
     (["eval-detection", "--env", "synthetic", "--out", "file.txt"], "is a file, not a folder"),
     (["eval-detection", "--env", "synthetic", "--random-fraction", "2"], "--random-fraction"),
+    (
+        ["eval-detection", "--env", "synthetic", "--preset", "huge"],
+        "'kitchen-cpu', 'grid-cpu', 'kitchen', 'grid'",
+    ),
     (["eval-detection", "--data", "missing.npz", "--out", "folder"], "missing.npz"),
     (["sweep", "--methods", "none", "none"], "--methods lists none more than once"),
     (["sweep", "--seeds", "0", "0"], "--seeds lists 0 more than once"),

@@ -6,6 +6,11 @@ trains ELDEN, pCMI, Attn, Input Mask and Attn Mask with one seed, and writes to 
 `detection.json`, `detection.md` (the table, also printed), `roc.png`, `elden.pt`, and the
 collected `dataset.npz`. `--paper` restores the paper's 500K transitions and 500K batches.
 
+The default dynamics model is `--preset kitchen-cpu` (`DynamicsConfig.kitchen_cpu`): Table 2's Kitchen
+column at width 32, the penalty on every 4th step, 20000 batches, which costs about what Table 2's
+width 128 (`--preset kitchen`) costs for 2000 batches on one CPU core. `--preset grid` / `grid-cpu`
+are the Thawing/CarWash counterparts.
+
 Kitchen-v0 datasets carry counterfactual labels by default (`--labels counterfactual`: the ground truth
 that means what the detectors estimate, `elden_kitchen.counterfactual`; about 30 skill re-runs per
 transition); `--labels rules` collects the fast rule labels. Other envs have one kind of label.
@@ -22,6 +27,12 @@ from .checks import check_output_folder, check_seed
 
 _METHODS = ("elden", "pcmi", "attn", "input_mask", "attn_mask")
 _LABELLED_ENVS = ("elden_kitchen/Kitchen-v0",)  # envs with a `labels` argument
+_PRESETS = {  # --preset -> DynamicsConfig constructor name
+    "kitchen-cpu": "kitchen_cpu",
+    "grid-cpu": "grid_cpu",
+    "kitchen": "kitchen",
+    "grid": "grid",
+}
 
 
 @dataclass(frozen=True)
@@ -46,8 +57,14 @@ class Config:
     epsilon: float | None = field(
         default=None, metadata={"help": "ELDEN's deployed threshold (default: the preset's)"}
     )
-    preset: Literal["kitchen", "grid"] = field(
-        default="kitchen", metadata={"help": "Table 2 column for the dynamics model"}
+    preset: Literal["kitchen-cpu", "grid-cpu", "kitchen", "grid"] = field(
+        default="kitchen-cpu",
+        metadata={
+            "help": "dynamics model: 'kitchen' / 'grid' are Table 2's columns (width 128 / 64, 2000 "
+            "batches); 'kitchen-cpu' (default) / 'grid-cpu' the same at width 32 with the penalty "
+            "on every 4th step, about 10x / 3x cheaper per batch, with 20000 / 10000 batches",
+            "choices": list(_PRESETS),
+        },
     )
     transitions: int = field(default=20_000, metadata={"help": "transitions to collect with --env"})
     random_fraction: float = field(
@@ -100,6 +117,8 @@ class Config:
             )
         if self.width is not None and (self.width < 4 or self.width % 4):
             raise ConfigError(f"--width must be a multiple of 4 (4 attention heads), got {self.width}")
+        if self.preset not in _PRESETS:
+            raise ConfigError(f"unknown --preset {self.preset!r}; valid: {', '.join(_PRESETS)}")
         if self.threads < 1:
             raise ConfigError(f"--threads must be >= 1, got {self.threads}")
         if not 0.0 <= self.random_fraction <= 1.0:
@@ -120,7 +139,7 @@ def run(config: Config) -> int:
     torch.set_num_threads(config.threads)
     out = Path(config.out)
     try:
-        preset = DynamicsConfig.grid() if config.preset == "grid" else DynamicsConfig.kitchen()
+        preset = getattr(DynamicsConfig, _PRESETS[config.preset])()
         if config.paper:
             preset = preset.with_paper_budget()
         changes: dict[str, object] = {}

@@ -1,0 +1,246 @@
+"""Dynamics-model training throughput (samples/s on one core) and its levers, as ratios in one run.
+
+    python benchmarks/dyn_throughput.py                   # every group below
+    python benchmarks/dyn_throughput.py --groups kitchen-detection --steps 4 --repeats 3
+    python benchmarks/dyn_throughput.py --profile kitchen-detection   # one step, by part
+
+Groups, each against its own first row (today's configuration):
+- `kitchen-detection`: eval-detection's Kitchen-v0 model (Table 2 Kitchen, width 128), then the
+  levers: the penalty every 4th step (`penalty_every`), a fused Adam, the CPU preset (width 32,
+  `DynamicsConfig.kitchen_cpu()`), two torch threads;
+- `grid-detection`: the Thawing-v0 model (Table 2 grid column, width 64, mixup), the same levers and
+  `DynamicsConfig.grid_cpu()`;
+- `exploration`: an exploration run's `DynamicsLearner.update` on Kitchen-v0 (width 32, per-channel
+  prioritized batches and the priority forward included): batch 32 (today), the penalty every 4th
+  update, 4x larger batches (4x fewer updates at the same sample count), float32 matmul precision
+  `medium`.
+
+Every row trains on the same random transitions of the env's own factor spec (`synthetic.
+random_transitions`, so cost, not fit, is measured) from the same initial weights, with the penalty on
+from the first step. Rows are timed in turns (a, b, c, a, b, c, ...) so that load from other jobs falls
+on all alike; samples/s = E x batch x steps / median time. Only the ratios within one run mean
+anything on a shared machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from elden_kitchen.agent.config import DynamicsConfig
+from elden_kitchen.agent.data import TransitionDataset
+from elden_kitchen.agent.method import Elden, nll_total
+from elden_kitchen.agent.spec import SpecView
+from elden_kitchen.agent.synthetic import random_transitions
+from elden_kitchen.agent.training import EncodedData, Trainer, jacobian_penalty
+
+GROUPS = ("kitchen-detection", "grid-detection", "exploration")
+
+
+def env_spec(env_id: str) -> SpecView:
+    import gymnasium as gym
+
+    import elden_kitchen  # noqa: F401  (registers the envs)
+
+    env = gym.make(env_id)
+    try:
+        return SpecView.of(env.unwrapped.factor_spec)  # type: ignore[attr-defined]
+    finally:
+        env.close()
+
+
+@dataclass
+class Row:
+    """One configuration: `step()` runs `updates` updates of `samples` transitions each."""
+
+    label: str
+    step: Callable[[], None]
+    samples: int
+    updates: int
+    threads: int = 1
+    precision: str = "highest"
+    times: list[float] = field(default_factory=list)
+
+
+def fitted_trainer(spec: SpecView, cfg: DynamicsConfig, n: int) -> tuple[Elden, EncodedData, Trainer]:
+    """ELDEN with the penalty on from the first step, normalized on and encoding n random transitions."""
+    obs, act, nxt = random_transitions(spec, n, noise=0.05, seed=0)
+    m = Elden(spec, cfg.replace(lam_anneal=(0.0, 0.0)), seed=0)
+    m.model.fit_normalization(obs, act, nxt)
+    f = spec.n_factors
+    ds = TransitionDataset.from_arrays(
+        spec, obs, act, nxt, np.zeros((len(obs), f, f + 1), bool), np.arange(len(obs))
+    )
+    return m, EncodedData.of(m.model, ds), Trainer(m, seed=0, n_batches=10**6)
+
+
+def detection_row(
+    label: str,
+    spec: SpecView,
+    cfg: DynamicsConfig,
+    steps: int,
+    fused_adam: bool = False,
+    threads: int = 1,
+) -> Row:
+    m, data, tr = fitted_trainer(spec, cfg, 2048)
+    if fused_adam:
+        tr.opt = torch.optim.Adam(tr.params, lr=cfg.lr, fused=True)
+    rng = np.random.default_rng(0)
+    e, b = cfg.ensemble_size, cfg.batch_size
+    m.train()
+
+    def run() -> None:
+        for _ in range(steps):
+            tr.step(*data.batch(torch.as_tensor(rng.integers(0, len(data), (e, b)))))
+
+    return Row(label, run, e * b, steps, threads)
+
+
+def exploration_row(label: str, env_id: str, steps: int, batch: int = 32, penalty_every: int = 1) -> Row:
+    from elden_kitchen.agent.explore.config import TrainConfig
+    from elden_kitchen.agent.explore.learner import DynamicsLearner
+
+    spec = env_spec(env_id)
+    cfg = TrainConfig(env=env_id, method="elden", warmup_steps=2048, pretrain_updates=0, dyn_batch=batch)
+    learner = DynamicsLearner(spec, cfg)
+    learner.method.config = learner.method.config.replace(penalty_every=penalty_every, lam_anneal=(0.0, 0.0))
+    obs, act, nxt = random_transitions(spec, 2048, noise=0.05, seed=0)
+    learner.add(obs, act, nxt)
+    return Row(label, lambda: learner.update(steps), cfg.ensemble * batch, steps)
+
+
+def build(group: str, steps: int) -> list[Row]:
+    if group == "kitchen-detection":
+        spec = env_spec("elden_kitchen/Kitchen-v0")
+        k = DynamicsConfig.kitchen()
+        return [
+            detection_row("Table 2 Kitchen, width 128 (today)", spec, k, steps),
+            detection_row("  penalty every 4th step", spec, k.replace(penalty_every=4), steps),
+            detection_row("  fused Adam", spec, k, steps, fused_adam=True),
+            detection_row(
+                "kitchen_cpu(): width 32, penalty every 4th", spec, DynamicsConfig.kitchen_cpu(), steps
+            ),
+            detection_row(
+                "  width 32, penalty every step", spec, DynamicsConfig.kitchen_cpu(penalty_every=1), steps
+            ),
+            detection_row("  width 128, 2 torch threads", spec, k, steps, threads=2),  # last: OpenMP spins
+        ]
+    if group == "grid-detection":
+        spec = env_spec("elden_kitchen/Thawing-v0")
+        g = DynamicsConfig.grid()
+        return [
+            detection_row("Table 2 grid, width 64 (today)", spec, g, steps),
+            detection_row("  penalty every 4th step", spec, g.replace(penalty_every=4), steps),
+            detection_row("grid_cpu(): width 32, penalty every 4th", spec, DynamicsConfig.grid_cpu(), steps),
+        ]
+    if group == "exploration":
+        env = "elden_kitchen/Kitchen-v0"
+        rows = [
+            exploration_row("Kitchen-v0 learner, width 32, batch 32 (today)", env, steps),
+            exploration_row("  penalty every 4th update", env, steps, penalty_every=4),
+            exploration_row("  batch 128, 4x fewer updates", env, max(1, steps // 4), batch=128),
+            exploration_row(
+                "  batch 128, 4x fewer updates, penalty every 4th", env, max(1, steps // 4), 128, 4
+            ),
+        ]
+        medium = exploration_row("  float32 matmul precision 'medium'", env, steps)
+        medium.precision = "medium"
+        rows.append(medium)
+        return rows
+    raise SystemExit(f"unknown group {group!r}; valid: {', '.join(GROUPS)}")
+
+
+def time_in_turns(rows: list[Row], repeats: int) -> None:
+    for r in rows:  # warm-up
+        torch.set_num_threads(r.threads)
+        torch.set_float32_matmul_precision(r.precision)
+        r.step()
+    for _ in range(repeats):
+        for r in rows:
+            torch.set_num_threads(r.threads)
+            torch.set_float32_matmul_precision(r.precision)
+            t0 = time.perf_counter()
+            r.step()
+            r.times.append(time.perf_counter() - t0)
+    torch.set_num_threads(1)
+    torch.set_float32_matmul_precision("highest")
+
+
+def profile(group: str, repeats: int) -> None:
+    """One training step of the group's first model split into its parts (median ms)."""
+    spec = env_spec("elden_kitchen/Thawing-v0" if group == "grid-detection" else "elden_kitchen/Kitchen-v0")
+    cfg = DynamicsConfig.grid() if group == "grid-detection" else DynamicsConfig.kitchen()
+    if group == "exploration":
+        cfg = cfg.replace(encoder_mlp=(32, 32), attn_dim=8, attn_out=32, post_attn_mlp=(32, 32))
+    m, data, tr = fitted_trainer(spec, cfg, 512)
+    x, t = data.batch(
+        torch.as_tensor(np.random.default_rng(0).integers(0, len(data), (cfg.ensemble_size, cfg.batch_size)))
+    )
+    pb = cfg.penalty_batch
+
+    def forward() -> Any:
+        return nll_total(m.model.nll(m.model(x).raw, t))
+
+    parts: dict[str, Callable[[], Any]] = {
+        "forward + NLL": forward,
+        "forward + NLL + backward": lambda: forward().backward(),
+        f"penalty on {pb} samples (forward + create_graph grad)": lambda: jacobian_penalty(
+            m.model, x[:, :pb], tr.gen
+        ),
+        "penalty + its backward": lambda: jacobian_penalty(m.model, x[:, :pb], tr.gen)[0].backward(),
+        "clip + Adam step": lambda: (torch.nn.utils.clip_grad_norm_(tr.params, 10.0), tr.opt.step()),
+        "whole step (Trainer.step)": lambda: tr.step(x, t),
+    }
+    for f in parts.values():
+        f()
+    times: dict[str, list[float]] = {k: [] for k in parts}
+    for _ in range(repeats):
+        for k, f in parts.items():
+            t0 = time.perf_counter()
+            f()
+            times[k].append(time.perf_counter() - t0)
+    params = sum(p.numel() for p in m.parameters())
+    print(
+        f"{group}: E={cfg.ensemble_size}, batch {cfg.batch_size}, width {cfg.attn_out}, {params / 1e6:.2f} M parameters"
+    )
+    for k, v in times.items():
+        print(f"  {k:<55} {1e3 * statistics.median(v):8.1f} ms")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--groups", nargs="+", default=list(GROUPS), choices=GROUPS)
+    p.add_argument("--steps", type=int, default=8, help="updates per timed call (per row)")
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument(
+        "--profile", choices=GROUPS, default=None, help="split one step of a group's model into parts"
+    )
+    a = p.parse_args(argv)
+    torch.set_num_threads(1)
+    if a.profile:
+        profile(a.profile, max(a.repeats, 5))
+        return 0
+    for group in a.groups:
+        rows = build(group, a.steps)
+        time_in_turns(rows, a.repeats)
+        base = None
+        print(f"\n{group} ({a.steps} updates per call, {a.repeats} calls in turns, median)")
+        print(f"  {'configuration':<52} {'ms/update':>10} {'samples/s':>10} {'x today':>8}")
+        for r in rows:
+            t = statistics.median(r.times)
+            per_update = t / r.updates
+            rate = r.samples * r.updates / t
+            base = base or rate
+            print(f"  {r.label:<52} {1e3 * per_update:10.1f} {rate:10,.0f} {rate / base:8.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
