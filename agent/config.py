@@ -37,18 +37,21 @@ def config_from_dict(cls: type[C], d: dict[str, Any], tuple_fields: tuple[str, .
 
 def score_variant(name: str) -> dict[str, Any]:
     """A graph score by name -> the `DynamicsConfig` fields it sets: `jacobian`, `jacobian:top2`
-    (only the 2 likeliest classes of each categorical output), `probe:P`, `probe:P:top2`."""
+    (only the 2 likeliest classes of each categorical output), `probe:P`, `probe:P:top2`, or
+    `intervention` (the model's own counterfactuals, `graph.intervention_scores`)."""
     parts = name.split(":")
     top = 0
     if len(parts) > 1 and parts[-1].startswith("top") and parts[-1][3:].isdigit():
         top = int(parts.pop()[3:])
     if parts == ["jacobian"]:
         return {"graph_score": "jacobian", "graph_top_classes": top}
+    if parts == ["intervention"] and not top:
+        return {"graph_score": "intervention", "graph_top_classes": 0}
     if len(parts) == 2 and parts[0] == "probe" and parts[1].isdigit() and int(parts[1]) >= 1:
         return {"graph_score": "probe", "graph_probes": int(parts[1]), "graph_top_classes": top}
     raise ValueError(
-        f"unknown graph score {name!r}; use jacobian, jacobian:topK, probe:P or probe:P:topK "
-        "(e.g. probe:1:top2)"
+        f"unknown graph score {name!r}; use jacobian, jacobian:topK, probe:P, probe:P:topK "
+        "(e.g. probe:1:top2) or intervention"
     )
 
 
@@ -169,11 +172,12 @@ class DynamicsConfig:
     reduce: Literal["max", "norm"] = field(
         default="max", metadata={"help": "how a factor's Jacobian entries become one score"}
     )
-    graph_score: Literal["jacobian", "probe"] = field(
+    graph_score: Literal["jacobian", "probe", "intervention"] = field(
         default="jacobian",
         metadata={
-            "help": "ELDEN's graph: 'jacobian' (exact, one backward per output slot) or 'probe' "
-            "(graph_probes random projections of the outputs, one backward each; an estimate)"
+            "help": "ELDEN's graph: 'jacobian' (exact, one backward per output slot), 'probe' "
+            "(graph_probes random projections of the outputs, one backward each; an estimate) or "
+            "'intervention' (the prediction's change under input interventions, one forward each)"
         },
     )
     graph_probes: int = field(default=1, metadata={"help": "random projections for graph_score='probe'"})
@@ -220,8 +224,10 @@ class DynamicsConfig:
                 "categorical_output must be 'sqrt_prob', 'log_prob' or 'prob', "
                 f"got {self.categorical_output!r}"
             )
-        if self.graph_score not in ("jacobian", "probe"):
-            raise AgentConfigError(f"graph_score must be 'jacobian' or 'probe', got {self.graph_score!r}")
+        if self.graph_score not in ("jacobian", "probe", "intervention"):
+            raise AgentConfigError(
+                f"graph_score must be 'jacobian', 'probe' or 'intervention', got {self.graph_score!r}"
+            )
         if self.graph_probes < 1 or self.graph_top_classes < 0:
             raise AgentConfigError(
                 f"graph_probes must be >= 1 and graph_top_classes >= 0 (0 = all classes), got "

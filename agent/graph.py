@@ -18,6 +18,14 @@ Cheaper scores (`DynamicsConfig.graph_score`, `graph_top_classes`; the science a
   instead of each output slot: one backward per probe, an unbiased estimate of each input slot's
   squared column norm (see `reduce_jacobian`), so the score is an l2 norm over outputs, not a max.
 
+`graph_score="intervention"` is no derivative: the model answers the counterfactual question the
+simulator's labels ask (`intervention_scores`). Each parent is intervened on in the input (every
+continuous slot shifted by +-`INTERVENTION_SHIFTS` of its input std, every other class of a
+categorical input, every other discrete action) and the child's score is the largest change of its
+predicted next value (standardized change; class probabilities for categorical outputs) over the
+parent's interventions. It sees a threshold dependency (the pot on the burner, melt reaching 1),
+where a derivative of a saturated prediction vanishes, at the cost of one forward per intervention.
+
 A factor's entries are reduced to one score per (child j, parent i):
 - per input slot, the sensitivity is |dp/dx| for a continuous slot; for a categorical input (and a
   discrete action), one-hot encoded, it is max_c |dp/dx_c - dp/dx_active|: the derivative along the
@@ -40,9 +48,12 @@ from .config import score_variant
 from .model import EnsembleDynamics
 
 __all__ = [
-    "dependency_graph", "dependency_scores", "graph_disagreement", "input_jacobian", "output_cotangents",
-    "reduce_jacobian", "score_variant", "selected_outputs",
+    "INTERVENTION_SHIFTS", "dependency_graph", "dependency_scores", "graph_disagreement", "input_jacobian",
+    "intervention_scores", "output_cotangents", "reduce_jacobian", "score_variant", "selected_outputs",
 ]  # fmt: skip
+
+INTERVENTION_SHIFTS = (0.05, 0.2)
+"""Shifts of a continuous input slot for `intervention_scores`, each way [the slot's input std]."""
 
 
 def selected_outputs(model: EnsembleDynamics, raw: Tensor, top: int = 0) -> Tensor:
@@ -153,6 +164,94 @@ def reduce_jacobian(
     return out.permute(1, 0, 2, 3)  # (B, E, N, T)
 
 
+def _interventions(
+    model: EnsembleDynamics, shifts: tuple[float, ...]
+) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """Edits of the flat token input (T * Dmax): per intervention k its parent token (K,), and the
+    slots it sets (K, T*D) bool, to what (K, T*D), and what it adds to the others (K, T*D)."""
+    lay = model.layout
+    width = lay.t * lay.d_max
+    cont = list(lay.in_cont_dst)
+    if not model.spec.action_n:
+        cont += range(lay.act_base, lay.act_base + model.spec.action_size)
+    parent, setm, setv, add = [], [], [], []
+    for pos in cont:
+        for d in shifts:
+            for sign in (1.0, -1.0):
+                a = torch.zeros(width, dtype=torch.float64)  # exact shifts in a float64 model
+                a[pos] = sign * d
+                parent.append(pos // lay.d_max)
+                setm.append(torch.zeros(width, dtype=torch.bool))
+                setv.append(torch.zeros(width, dtype=torch.float64))
+                add.append(a)
+    for group in lay.in_cat_groups:
+        g = [int(q) for q in group if q >= 0]
+        for c in g:  # every class: the active one's edit changes nothing, so scores nothing
+            m, v = torch.zeros(width, dtype=torch.bool), torch.zeros(width, dtype=torch.float64)
+            m[g] = True
+            v[c] = 1.0
+            parent.append(g[0] // lay.d_max)
+            setm.append(m)
+            setv.append(v)
+            add.append(torch.zeros(width, dtype=torch.float64))
+    dev, dt = model.device, model.in_mean.dtype
+    return (
+        torch.as_tensor(parent, device=dev),
+        torch.stack(setm).to(dev),
+        torch.stack(setv).to(dev, dt),
+        torch.stack(add).to(dev, dt),
+    )
+
+
+def _output_values(model: EnsembleDynamics, raw: Tensor) -> Tensor:
+    """Raw outputs (..., N, Omax) -> what an intervention score compares: the standardized change
+    of a continuous slot, the probability of a categorical class (padded slots 0)."""
+    flat = raw.flatten(-2)
+    if len(model._out_cat_src):
+        probs = torch.softmax(model._cat_logits(raw), dim=-1)
+        ext = torch.cat([flat, flat.new_zeros(*flat.shape[:-1], 1)], dim=-1)
+        idx = model._cat_scatter.expand(*probs.shape)
+        flat = ext.scatter(-1, idx.flatten(-2), probs.flatten(-2))[..., :-1]
+    return flat.view_as(raw) * model.net.out_mask
+
+
+@torch.no_grad()
+def intervention_scores(
+    model: EnsembleDynamics,
+    obs: Any,
+    action: Any,
+    shifts: tuple[float, ...] = INTERVENTION_SHIFTS,
+    rows: int = 2048,
+) -> Tensor:
+    """Each member's intervention scores (B, E, N, N+1) for raw flat states (B, D) and actions (see
+    the module docstring): score[b, e, j, i] = max over parent i's interventions and child j's
+    output slots of |value after the intervention - value at the visited input|. `rows` bounds the
+    samples per forward (memory)."""
+    x = model.encode(obs, action)  # (B, T, D)
+    b, t, d = x.shape
+    parent, setm, setv, add = _interventions(model, tuple(shifts))
+    base = _output_values(model, model(x).raw)  # (E, B, N, O)
+    k = len(parent)
+    flat = x.reshape(b, t * d)
+    change = []  # per intervention (E, B, N)
+    step = max(1, rows // max(b, 1))
+    for s in range(0, k, step):
+        sl = slice(s, s + step)
+        xi = torch.where(setm[sl, None], setv[sl, None], flat[None] + add[sl, None])  # (k', B, T*D)
+        kk = xi.shape[0]
+        raw = model(xi.reshape(kk * b, t, d)).raw  # (E, k' B, N, O)
+        v = _output_values(model, raw).unflatten(1, (kk, b))  # (E, k', B, N, O)
+        change.append((v - base[:, None]).abs().amax(-1).transpose(0, 1))  # (k', E, B, N)
+    dk = torch.cat(change)  # (K, E, B, N)
+    e, n = dk.shape[1], dk.shape[3]
+    out = x.new_zeros(e, b, n, t)
+    for tok in range(t):
+        sel = parent == tok
+        if bool(sel.any()):
+            out[..., tok] = dk[sel].amax(0)
+    return out.permute(1, 0, 2, 3)  # (B, E, N, T)
+
+
 def dependency_scores(
     model: EnsembleDynamics,
     obs: Any,
@@ -177,8 +276,10 @@ def dependency_scores(
     score = score or cfg.graph_score
     top = cfg.graph_top_classes if top is None else top
     probes = cfg.graph_probes if probes is None else probes
+    if score == "intervention":
+        return intervention_scores(model, obs, action)
     if score not in ("jacobian", "probe"):
-        raise ValueError(f"score must be 'jacobian' or 'probe', got {score!r}")
+        raise ValueError(f"score must be 'jacobian', 'probe' or 'intervention', got {score!r}")
     gen = torch.Generator().manual_seed(model.seed) if score == "probe" else None
     x_all = model.encode(obs, action)
     out = []

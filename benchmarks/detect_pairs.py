@@ -29,12 +29,17 @@ def main() -> None:
     ap.add_argument("--ensemble", type=int, default=2)
     ap.add_argument("--steps", type=int, default=600)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--elden-scores", nargs="*", default=[], help="further scores of ELDEN's model (e.g. intervention)"
+    )
     args = ap.parse_args()
     torch.set_num_threads(1)
     data = TransitionDataset.load(args.data)
     preset = getattr(DynamicsConfig, args.preset.replace("-", "_"))()
     dyn = preset.replace(n_batches=args.steps, ensemble_size=args.ensemble)
-    cfg = DetectionConfig(methods=tuple(args.methods), dynamics=dyn, seed=args.seed)
+    cfg = DetectionConfig(
+        methods=tuple(args.methods), dynamics=dyn, seed=args.seed, elden_scores=tuple(args.elden_scores)
+    )
     t0 = time.time()
     result = run_detection(data, cfg, out_dir=args.out, progress=False)
     secs = time.time() - t0
@@ -43,7 +48,7 @@ def main() -> None:
     _, _, test = data.split(cfg.split, seed=cfg.seed)
     names = (*data.spec.names, "action")
     n = data.spec.n_factors
-    scores = {m: result.trained[m].dataset_scores(test) for m in args.methods if m in result.trained}
+    scores = {m: result.trained[m].dataset_scores(test) for m in result.methods if m in result.trained}
     rows, per_pair = [], {}
     for j in range(n):
         for i in range(n + 1):

@@ -31,7 +31,9 @@ def test_elden_and_pcmi_recover_the_synthetic_local_graph():
         penalty_every=4,  # as eval-detection's default preset
     )
     res = run_detection(
-        data, DetectionConfig(methods=("elden", "pcmi", "attn"), dynamics=dyn), progress=False
+        data,
+        DetectionConfig(methods=("elden", "pcmi", "attn"), dynamics=dyn, elden_scores=("intervention",)),
+        progress=False,
     )
     elden, pcmi, attn = (res.methods[k].metrics for k in ("elden", "pcmi", "attn"))
     assert elden.roc_auc >= 0.95, format_table(res)
@@ -42,6 +44,9 @@ def test_elden_and_pcmi_recover_the_synthetic_local_graph():
     assert (1, 0, False) not in elden.constant_pairs and (0, 4, True) in elden.constant_pairs
     assert 0.0 <= attn.roc_auc <= 1.0 and res.methods["attn"].shared_with == "elden"
     assert elden.f1 > 0.7 and pcmi.f1 > 0.7
+    # The model's own counterfactuals on the same weights (measured: 0.992, F1 0.880).
+    inter = res.methods["elden:intervention"].metrics
+    assert inter.roc_auc >= 0.97 and inter.f1 > 0.8, format_table(res)
 
 
 def test_eval_detection_cli_writes_table_json_and_plot(tmp_path, capsys):

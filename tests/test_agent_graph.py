@@ -6,10 +6,12 @@ import torch
 from agent_testlib import mixed_spec, random_batch, tiny_config
 
 from elden_kitchen.agent.graph import (
+    _output_values,
     dependency_graph,
     dependency_scores,
     graph_disagreement,
     input_jacobian,
+    intervention_scores,
     reduce_jacobian,
 )
 from elden_kitchen.agent.model import EnsembleDynamics
@@ -182,3 +184,39 @@ def test_probe_scores_are_deterministic_and_see_what_the_network_sees():
     assert (a[:, :, 0, [1, 3]] > 0).all()
     exact = dependency_scores(m, obs, act, score="jacobian")
     assert not torch.equal(a, exact)
+
+
+@pytest.mark.parametrize("action", ["discrete", "continuous"])
+def test_intervention_scores_are_the_prediction_changes_under_each_parent_s_interventions(action):
+    spec = mixed_spec() if action == "discrete" else mixed_spec(action_n=0, action_size=2)
+    m = _model(spec)
+    with torch.no_grad():
+        m.net.encoder.weights[-1][:, 0, 2] = 0.0  # child a cannot see factor c
+        m.net.encoder.biases[-1][:, 0, 2] = 0.0
+    obs, act, _ = random_batch(spec, 6, seed=4)
+    s = intervention_scores(m, obs, act, rows=7)  # several chunks
+    assert s.shape == (6, 2, 3, 4)
+    # (zero up to rounding: the batched matmuls round by batch size)
+    assert (s[:, :, 0, 2] < 1e-12).all() and (s[:, :, 0, [1, 3]] > 1e-6).all()
+    assert torch.allclose(s, dependency_scores(m, obs, act, score="intervention"), rtol=0, atol=1e-12)
+
+    # By hand: every other class of factor c (token 2, categorical with 2 classes) and, for a
+    # continuous slot (factor a's first, token 0), shifts of +-0.05 and +-0.2 of its std.
+    x = m.encode(obs, act)
+    values = lambda z: _output_values(m, m(z).raw)  # noqa: E731
+    base = values(x)
+    by_hand_c = torch.zeros(2, 6, 3, dtype=x.dtype)
+    for c in (0, 1):
+        xc = x.clone()
+        xc[:, 2, :2] = torch.nn.functional.one_hot(torch.tensor(c), 2).to(x.dtype)
+        by_hand_c = torch.maximum(by_hand_c, (values(xc) - base).abs().amax(-1))
+    assert torch.allclose(s[:, :, :, 2], by_hand_c.permute(1, 0, 2), rtol=0, atol=1e-12)
+    by_hand_a = torch.zeros(2, 6, 3, dtype=x.dtype)
+    for slot in (0, 1):  # factor a: two continuous slots
+        for d in (0.05, -0.05, 0.2, -0.2):
+            xa = x.clone()
+            xa[:, 0, slot] += d
+            by_hand_a = torch.maximum(by_hand_a, (values(xa) - base).abs().amax(-1))
+    assert torch.allclose(s[:, :, :, 0], by_hand_a.permute(1, 0, 2), rtol=0, atol=1e-12)
+    # Categorical outputs are compared as probabilities: a change is at most 1.
+    assert float(s[:, :, 2].max()) <= 1.0

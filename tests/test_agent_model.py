@@ -197,5 +197,7 @@ def test_config_presets_follow_table_2_and_validate():
     with pytest.raises(AgentConfigError, match="lam must be finite and >= 0, got -1"):
         DynamicsConfig(lam=-1)
     assert DynamicsConfig.from_dict(k.to_dict()) == k
+    before = {key: v for key, v in k.to_dict().items() if key != "penalty_every"}  # a checkpoint's, older
+    assert DynamicsConfig.from_dict(before) == k
     with pytest.raises(AgentConfigError, match="unknown DynamicsConfig fields \\['bogus'\\]"):
         DynamicsConfig.from_dict({"bogus": 1})

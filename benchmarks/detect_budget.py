@@ -1,0 +1,130 @@
+"""ELDEN's detection quality against its training budget, in one run: one model trained for `--steps`
+batches, scored with each `--scores` variant (a graph score of `graph.score_variant`, or `attn`: the
+Attn baseline, read from the same model) at every `--eval-at` budget on the same split.
+
+    .venv/bin/python benchmarks/detect_budget.py --data runs/cf/kitchen_cf.npz --out runs/cf/budget \
+        --preset kitchen-cpu --steps 20000 --eval-at 2000 5000 10000 20000 --scores jacobian intervention
+
+The split, batches and schedule are eval-detection's (`run_detection`): episodes split 80/10/10 with
+`--seed`, the F1 threshold chosen on the validation split, every number on the test split; the penalty's
+annealing window is a fraction of `--steps`, so an intermediate budget is a point on the way, not a
+shorter run of its own. After each budget `budget.json` and `budget.md` (pooled table) are rewritten,
+and after the last one `pairs.md` (per (child, parent) ROC AUC of each score) and `elden.pt`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from elden_kitchen.agent.baselines import Attn
+from elden_kitchen.agent.config import DynamicsConfig
+from elden_kitchen.agent.data import TransitionDataset
+from elden_kitchen.agent.detection import DetectionConfig
+from elden_kitchen.agent.method import Elden
+from elden_kitchen.agent.metrics import evaluate_detection, roc_auc
+from elden_kitchen.agent.training import EncodedData, Trainer
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", required=True)
+    ap.add_argument("--out", required=True, type=Path)
+    ap.add_argument("--preset", choices=["kitchen-cpu", "grid-cpu", "kitchen", "grid"], default="kitchen-cpu")
+    ap.add_argument("--steps", type=int, default=20_000)
+    ap.add_argument("--eval-at", type=int, nargs="+", default=[2000, 5000, 10_000, 20_000])
+    ap.add_argument("--scores", nargs="+", default=["jacobian", "intervention"])
+    ap.add_argument("--ensemble", type=int, default=5)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    data = TransitionDataset.load(args.data)
+    dyn = getattr(DynamicsConfig, args.preset.replace("-", "_"))(
+        n_batches=args.steps, ensemble_size=args.ensemble
+    )
+    det = DetectionConfig(methods=("elden",), dynamics=dyn, seed=args.seed)
+    train, val, test = data.split(det.split, seed=det.seed)
+    torch.manual_seed(det.seed)
+    elden = Elden(data.spec_dict, dyn, seed=det.seed)
+    elden.model.fit_normalization(train.obs, train.action, train.next_obs)
+    enc = EncodedData.of(elden.model, train)
+    trainer = Trainer(elden, seed=det.seed, n_batches=args.steps)  # the batches of Trainer.fit
+    e, b = dyn.ensemble_size, dyn.batch_size
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows: list[dict[str, float | int | str]] = []
+    names = (*data.spec.names, "action")
+    n = data.spec.n_factors
+    t0, done = time.perf_counter(), 0
+    for budget in sorted(set(args.eval_at)):
+        elden.train()
+        for _ in range(done, min(budget, args.steps)):
+            idx = torch.as_tensor(trainer.rng.integers(0, len(enc), (e, b)))
+            trainer.step(*enc.batch(idx))
+        done = min(budget, args.steps)
+        elden.eval()
+        train_s = time.perf_counter() - t0
+        test_scores = {}
+        for variant in args.scores:
+            method = Attn.sharing(elden) if variant == "attn" else elden.with_score(variant)
+            s0 = time.perf_counter()
+            sv, st = method.dataset_scores(val), method.dataset_scores(test)
+            m = evaluate_detection(sv, val.deps, st, test.deps, method.threshold)
+            test_scores[variant] = st
+            rows.append(
+                {"batches": done, "score": variant, "roc_auc": m.roc_auc, "f1": m.f1, "precision": m.precision,
+                 "recall": m.recall, "pair_roc_auc": m.pair_roc_auc, "train_seconds": train_s,
+                 "score_seconds": time.perf_counter() - s0}
+            )  # fmt: skip
+            print(json.dumps(rows[-1]), flush=True)
+        t0 = time.perf_counter() - train_s  # scoring time does not count as training
+        meta = {
+            "data": args.data, "transitions": {"train": len(train), "val": len(val), "test": len(test)},
+            "labels": data.meta.get("env_kwargs", {}), "preset": args.preset, "dynamics": dyn.to_dict(),
+            "seed": args.seed, "rows": rows,
+        }  # fmt: skip
+        (args.out / "budget.json").write_text(json.dumps(meta, indent=1))
+        md = [
+            f"Data {args.data}: train {len(train)}, validation {len(val)}, test {len(test)} transitions "
+            f"(split by episode, seed {args.seed}), labels {meta['labels']}; preset {args.preset}, E={e}, "
+            f"batch {b}, {args.steps} batches in all.\n",
+            "| batches | score | ROC AUC | F1 (val thr) | precision | recall | pair ROC AUC | train s |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        md += [
+            f"| {r['batches']} | {r['score']} | {r['roc_auc']:.3f} | {r['f1']:.3f} | {r['precision']:.3f} | "
+            f"{r['recall']:.3f} | {r['pair_roc_auc']:.3f} | {float(r['train_seconds']):.0f} |"
+            for r in rows
+        ]
+        (args.out / "budget.md").write_text("\n".join(md) + "\n")
+    elden.model.save(args.out / "elden.pt")
+    lines = [
+        "| pair | positive rate | " + " | ".join(args.scores) + " |",
+        "|---|---|" + "---|" * len(args.scores),
+    ]
+    for j in range(n):
+        for i in range(n + 1):
+            y = test.deps[:, j, i].astype(bool)
+            if i == j or y.all() or not y.any():
+                continue
+            aucs = [roc_auc(test_scores[v][:, j, i], y) for v in args.scores]
+            lines.append(
+                f"| {names[j]} <- {names[i]} | {y.mean():.3f} | "
+                + " | ".join(f"{a:.2f}" for a in aucs)
+                + " |"
+            )
+    (args.out / "pairs.md").write_text(
+        f"Per-pair test ROC AUC after {done} batches (pairs whose test labels vary):\n\n"
+        + "\n".join(lines)
+        + "\n"
+    )
+    print("\n".join(lines))
+    np.save(args.out / "test_scores.npy", np.stack([test_scores[v] for v in args.scores]))
+
+
+if __name__ == "__main__":
+    main()
