@@ -27,7 +27,7 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
-from .config import BaselineConfig, DynamicsConfig, LinearSchedule, window_schedule
+from .config import DETECTION_METHODS, BaselineConfig, DynamicsConfig, LinearSchedule, window_schedule
 from .errors import AgentConfigError
 from .method import DetectionMethod, Elden, nll_total
 from .model import NEG, ChannelAttention, EnsembleDynamics, Targets, _uniform
@@ -251,13 +251,12 @@ class AttnMask(_Masked):
         return torch.where(_self_eye(m, k.device), 1.0, paths).permute(1, 0, 2, 3)
 
 
-METHODS: dict[str, type[DetectionMethod]] = {
-    "elden": Elden,
-    "pcmi": PCMI,
-    "attn": Attn,
-    "input_mask": InputMask,
-    "attn_mask": AttnMask,
-}
+_CLASSES: tuple[type[DetectionMethod], ...] = (Elden, PCMI, Attn, InputMask, AttnMask)
+METHODS: dict[str, type[DetectionMethod]] = {c.name: c for c in _CLASSES}
+if tuple(METHODS) != DETECTION_METHODS:  # a new method needs its name in agent.config too
+    raise AgentConfigError(
+        f"detection classes {tuple(METHODS)} do not match DETECTION_METHODS {DETECTION_METHODS}"
+    )
 
 
 def make_method(

@@ -18,6 +18,9 @@ from typing import Any, Literal, TypeVar
 from .errors import AgentConfigError
 
 PAPER_BATCHES = 500_000
+DETECTION_METHODS: tuple[str, ...] = ("elden", "pcmi", "attn", "input_mask", "attn_mask")
+"""The local-dependency detection methods, in report order: the one list of their names
+(`agent.baselines.METHODS` maps them to their classes; the CLI validates against this, torch-free)."""
 
 
 C = TypeVar("C")

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, cast
@@ -25,14 +24,14 @@ import torch
 
 from .atomic import atomic_write_bytes, save_figure, strict_json
 from .baselines import METHODS, Attn, make_method
-from .config import BaselineConfig, DynamicsConfig
+from .config import DETECTION_METHODS, BaselineConfig, DynamicsConfig
 from .data import TransitionDataset
 from .errors import AgentConfigError, require
 from .graph import score_variant
 from .method import DetectionMethod, Elden
 from .metrics import DetectionMetrics, edge_mask, evaluate_detection, roc_curve
 
-METHOD_NAMES = tuple(METHODS)
+METHOD_NAMES = DETECTION_METHODS
 
 # The paper's own ELDEN figures (appendix D, Table 3, best lambda per env) for the report.
 PAPER_ELDEN = {"kitchen": (0.66, 0.25), "carwash": (0.78, 0.66), "thawing": (0.71, 0.57)}
@@ -276,12 +275,3 @@ def plot_roc(result: DetectionResult, path: str | os.PathLike[str]) -> Path:
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
     return save_figure(fig, path)
-
-
-def parse_methods(methods: Sequence[str]) -> tuple[str, ...]:
-    """Accept "a,b" or ["a", "b"]; validate names."""
-    out = tuple(m.strip() for item in methods for m in item.split(",") if m.strip())
-    bad = [m for m in out if m not in METHODS]
-    if bad:
-        raise AgentConfigError(f"unknown detection methods {bad}; valid methods: {', '.join(METHOD_NAMES)}")
-    return out

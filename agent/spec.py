@@ -33,6 +33,39 @@ class FactorSpecLike(Protocol):
     action_size: int  # flat size of a continuous action, 0 when discrete
 
 
+class FactorSizes:
+    """Names, sizes and flat slices of an ordered `factors` sequence, derived once for every spec type
+    (`SpecView` here, `elden_kitchen.factors.FactorSpec` in the product): the flat layout has one
+    definition."""
+
+    factors: Sequence[Any]
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(f.name for f in self.factors)
+
+    @property
+    def n_factors(self) -> int:
+        return len(self.factors)
+
+    @property
+    def sizes(self) -> tuple[int, ...]:
+        return tuple(f.size for f in self.factors)
+
+    @property
+    def flat_size(self) -> int:
+        return sum(self.sizes)
+
+    @property
+    def slices(self) -> tuple[slice, ...]:
+        """Slice of each factor in the flat vector, in factor order."""
+        out, start = [], 0
+        for s in self.sizes:
+            out.append(slice(start, start + s))
+            start += s
+        return tuple(out)
+
+
 @dataclass(frozen=True)
 class VariableView:
     name: str
@@ -52,7 +85,7 @@ class FactorView:
 
 
 @dataclass(frozen=True)
-class SpecView:
+class SpecView(FactorSizes):
     """A read-only copy of any FactorSpecLike (or of its dict form), with derived sizes and slices."""
 
     factors: tuple[FactorView, ...]
@@ -92,30 +125,6 @@ class SpecView:
             int(d.get("action_n", 0)),
             int(d.get("action_size", 0)),
         )
-
-    @property
-    def names(self) -> tuple[str, ...]:
-        return tuple(f.name for f in self.factors)
-
-    @property
-    def n_factors(self) -> int:
-        return len(self.factors)
-
-    @property
-    def sizes(self) -> tuple[int, ...]:
-        return tuple(f.size for f in self.factors)
-
-    @property
-    def flat_size(self) -> int:
-        return sum(self.sizes)
-
-    @property
-    def slices(self) -> tuple[slice, ...]:
-        out, start = [], 0
-        for s in self.sizes:
-            out.append(slice(start, start + s))
-            start += s
-        return tuple(out)
 
     @property
     def action_dim(self) -> int:

@@ -6,11 +6,9 @@ Colours are RGBA in [0, 1], float32 like MuJoCo's `geom_rgba`; emission is a mat
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from .cooking import KitchenState, MeatballStatus
+from .cooking import MeatballStatus
 
 BURNER_COLD = (0.16, 0.16, 0.17, 1.0)
 BURNER_HOT = (1.0, 0.22, 0.04, 1.0)
@@ -48,23 +46,3 @@ def meatball_rgba(cook: float, status: MeatballStatus) -> np.ndarray:
     if MeatballStatus(status) == MeatballStatus.OVERCOOKED:
         return np.asarray(MEATBALL_CHARRED, np.float32)
     return _lerp(MEATBALL_RAW, MEATBALL_COOKED, cook)
-
-
-@dataclass(frozen=True)
-class Appearance:
-    """Everything the renderer needs of the cooking state."""
-
-    burner_rgba: np.ndarray  # (4,)
-    burner_emission: float
-    butter_rgba: np.ndarray  # (4,)
-    meatball_rgba: np.ndarray  # (4,)
-
-
-def appearance(state: KitchenState) -> Appearance:
-    """The colours of `state`."""
-    return Appearance(
-        burner_rgba=burner_rgba(state.heat),
-        burner_emission=burner_emission(state.heat),
-        butter_rgba=butter_rgba(state.butter_melt),
-        meatball_rgba=meatball_rgba(state.meatball_cook, state.meatball_status),
-    )

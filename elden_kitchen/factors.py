@@ -8,12 +8,13 @@ nothing else hard-codes indices. Categorical variables occupy one slot holding t
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
 
+from .agent.spec import FactorSizes
 from .errors import ConfigError, InvalidNameError
 
 Kind = Literal["continuous", "categorical"]
@@ -97,7 +98,7 @@ class Factor:
 
 
 @dataclass(frozen=True)
-class FactorSpec:
+class FactorSpec(FactorSizes):
     """Ordered factors plus the action's description.
 
     action_n: number of discrete actions (0 for a continuous action of size action_size)
@@ -120,32 +121,7 @@ class FactorSpec:
             )
         object.__setattr__(self, "_index", {n: i for i, n in enumerate(names)})
 
-    # --- names and slices -------------------------------------------------------------------
-    @property
-    def names(self) -> tuple[str, ...]:
-        return tuple(f.name for f in self.factors)
-
-    @property
-    def n_factors(self) -> int:
-        return len(self.factors)
-
-    @property
-    def sizes(self) -> tuple[int, ...]:
-        return tuple(f.size for f in self.factors)
-
-    @property
-    def flat_size(self) -> int:
-        return sum(self.sizes)
-
-    @property
-    def slices(self) -> tuple[slice, ...]:
-        """Slice of each factor in the flat vector, in factor order."""
-        out, start = [], 0
-        for f in self.factors:
-            out.append(slice(start, start + f.size))
-            start += f.size
-        return tuple(out)
-
+    # --- names and slices (`names`, `n_factors`, `sizes`, `flat_size`, `slices`: FactorSizes) ----
     def index(self, name: str) -> int:
         try:
             return self._index[name]
@@ -263,7 +239,3 @@ class FactorSpec:
     @classmethod
     def from_json(cls, s: str) -> FactorSpec:
         return cls.from_dict(json.loads(s))
-
-
-def make_factor(name: str, variables: Sequence[Variable]) -> Factor:
-    return Factor(name, tuple(variables))

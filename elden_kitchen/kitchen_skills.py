@@ -23,7 +23,6 @@ A failed precondition is a failed skill that costs one zero-motion control step
 
 from __future__ import annotations
 
-import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -437,22 +436,6 @@ def _lowest(skills: KitchenSkills, obj: Held) -> float:
     return lowest_point(skills.sim.model, skills.sim.data, obj.geoms.ids)
 
 
-_BOUND: weakref.WeakKeyDictionary[KitchenSim, KitchenSkills] = weakref.WeakKeyDictionary()
-
-
-def skills_for(sim: KitchenSim, params: KitchenSkillParams | None = None) -> KitchenSkills:
-    """The `KitchenSkills` bound to `sim` (built once per sim, or rebuilt when `params` are given)."""
-    bound = _BOUND.get(sim)
-    if bound is None or (params is not None and bound.params != params):
-        bound = _BOUND[sim] = KitchenSkills(sim, params)
-    return bound
-
-
-def run_skill(sim: KitchenSim, index: int) -> SkillResult:
-    """Run the kitchen skill `index` (see SKILL_NAMES) on `sim` to its end."""
-    return skills_for(sim).run(index)
-
-
 __all__ = [
     "DROP",
     "GRASP",
@@ -464,6 +447,4 @@ __all__ = [
     "KitchenSkillParams",
     "KitchenSkills",
     "MoveTarget",
-    "run_skill",
-    "skills_for",
 ]

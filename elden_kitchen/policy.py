@@ -32,7 +32,6 @@ from .kitchen_skills import (
     MOVE_TO_SWITCH,
     TOGGLE,
     KitchenSkills,
-    skills_for,
 )
 from .sim import KitchenSim
 from .task import check_task, task_success
@@ -49,7 +48,7 @@ class ScriptedPolicy:
 
     def __init__(self, sim: KitchenSim, skills: KitchenSkills | None = None, task: str = "full"):
         self.sim = sim
-        self.skills = skills if skills is not None else skills_for(sim)
+        self.skills = skills if skills is not None else KitchenSkills(sim)
         self.task = check_task(task)
         self.reset()
 
@@ -140,9 +139,4 @@ class ScriptedPolicy:
         return TOGGLE if near else MOVE_TO_SWITCH
 
 
-def scripted_policy(sim: KitchenSim, task: str = "full") -> ScriptedPolicy:
-    """The scripted oracle bound to `sim`, for the rung `task`."""
-    return ScriptedPolicy(sim, task=task)
-
-
-__all__ = ["WAIT", "ScriptedPolicy", "scripted_policy"]
+__all__ = ["WAIT", "ScriptedPolicy"]

@@ -6,7 +6,6 @@ actuator that opens a parallel gripper, a tool-centre site between the pads and 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import mujoco
@@ -106,18 +105,3 @@ class ArmIds:
             joint_range=np.array(model.jnt_range[joints]),
             gripper_range=(lo, hi),
         )
-
-
-def body_geoms(model: mujoco.MjModel, bodies: Sequence[int], subtree: bool = True) -> tuple[int, ...]:
-    """Collision geoms of `bodies` (and, with `subtree`, of their descendants)."""
-    keep = set(int(b) for b in bodies)
-    if subtree:
-        for b in range(model.nbody):
-            if b not in keep and int(model.body_parentid[b]) in keep:
-                keep.add(b)
-    return tuple(
-        g
-        for g in range(model.ngeom)
-        if int(model.geom_bodyid[g]) in keep
-        and (int(model.geom_contype[g]) or int(model.geom_conaffinity[g]))
-    )

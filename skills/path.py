@@ -25,12 +25,6 @@ def wrap_angle(a: float) -> float:
     return float((a + np.pi) % (2 * np.pi) - np.pi)
 
 
-def min_jerk(tau: float) -> float:
-    """Minimum-jerk scaling s(tau) for tau in [0, 1] (clipped outside)."""
-    t = min(max(tau, 0.0), 1.0)
-    return t * t * t * (10.0 + t * (-15.0 + 6.0 * t))
-
-
 @dataclass(frozen=True)
 class Leg:
     """A polyline through `points` (k, 3) [m] with yaws (k,) [rad]; segment i runs from `starts[i]`

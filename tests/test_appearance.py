@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from elden_kitchen import appearance as ap
-from elden_kitchen.cooking import KitchenState, MeatballStatus
+from elden_kitchen.cooking import MeatballStatus
 
 RAW, COOKED, OVER = MeatballStatus.RAW, MeatballStatus.COOKED, MeatballStatus.OVERCOOKED
 
@@ -53,12 +53,3 @@ def test_meatball_goes_raw_pink_to_cooked_brown_to_charred_black():
     assert _luma(raw) > _luma(ap.meatball_rgba(0.5, RAW)) > _luma(cooked) > _luma(charred)
     assert _luma(charred) < 0.1
     np.testing.assert_array_equal(ap.meatball_rgba(1.0, OVER), charred)
-
-
-def test_appearance_of_a_state():
-    s = KitchenState(True, heat=1.0, butter_melt=1.0, meatball_cook=1.0, meatball_status=COOKED)
-    a = ap.appearance(s)
-    np.testing.assert_array_equal(a.burner_rgba, ap.burner_rgba(1.0))
-    assert a.burner_emission == ap.burner_emission(1.0)
-    np.testing.assert_array_equal(a.butter_rgba, ap.butter_rgba(1.0))
-    np.testing.assert_array_equal(a.meatball_rgba, ap.meatball_rgba(1.0, COOKED))

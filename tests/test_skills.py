@@ -25,7 +25,6 @@ from elden_kitchen.kitchen_skills import (
     SKILL_NAMES,
     TOGGLE,
     KitchenSkills,
-    run_skill,
 )
 from elden_kitchen.scene import ARM_JOINTS, build_scene
 from elden_kitchen.sim import KitchenSim
@@ -233,11 +232,11 @@ def test_ik_failure_is_a_failed_skill_not_an_exception(kitchen, monkeypatch):
     assert sim.time > t0
 
 
-def test_run_skill_rejects_an_invalid_index(kitchen):
-    sim, _ = kitchen
+def test_run_rejects_an_invalid_index(kitchen):
+    sim, ks = kitchen
     for bad in (-1, 9, 2.0, True):
         with pytest.raises(InvalidActionError, match=r"\[0, 9\)"):
-            run_skill(sim, bad)
+            ks.run(bad)
 
 
 def test_skill_names_are_the_seeds_nine_in_order():

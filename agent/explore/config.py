@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -32,7 +33,8 @@ from ..config import config_from_dict, score_variant
 from ..errors import AgentConfigError
 
 Method = Literal["elden", "curiosity", "disagreement", "cai", "none"]
-METHODS: tuple[str, ...] = ("elden", "curiosity", "disagreement", "cai", "none")
+"""The exploration methods (intrinsic rewards); the one list of their names, read by the CLI too."""
+METHODS: tuple[str, ...] = typing.get_args(Method)
 
 # Fields that may change when a run resumes: the budget and how it is watched. A new budget also
 # moves the end of the partial-derivative penalty's annealing window (it is a fraction of the run's

@@ -22,10 +22,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
+from ..agent.config import DETECTION_METHODS
 from ..errors import ConfigError
 from .checks import check_output_folder, check_seed
 
-_METHODS = ("elden", "pcmi", "attn", "input_mask", "attn_mask")
+_METHODS = DETECTION_METHODS
 _LABELLED_ENVS = ("elden_kitchen/Kitchen-v0",)  # envs with a `labels` argument
 _PRESETS = {  # --preset -> DynamicsConfig constructor name
     "kitchen-cpu": "kitchen_cpu",

@@ -16,8 +16,8 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
 
+from ..agent.explore.config import Method
 from ..errors import ConfigError, require
 from .checks import check_output_folder, check_seed
 from .train import SETUP_MODULES, agent_errors_as_config_errors, check_env, rounding_note
@@ -27,9 +27,7 @@ QUICK_ENV = "elden_kitchen/Thawing-v0"
 
 @dataclass(frozen=True)
 class Config:
-    method: Literal["elden", "curiosity", "disagreement", "cai", "none"] = field(
-        default="none", metadata={"help": "intrinsic reward (none: PPO alone)"}
-    )
+    method: Method = field(default="none", metadata={"help": "intrinsic reward (none: PPO alone)"})
     steps: int = field(default=60_000, metadata={"help": "environment steps (about 1 min for none here)"})
     seed: int = field(default=0, metadata={"help": "seed of training and of the evaluation episodes"})
     episodes: int = field(default=100, metadata={"help": "evaluation episodes per policy"})

@@ -32,7 +32,7 @@ AGENT = ("agent.x", "agent.y", "agent.dir")
 AGENT_POS = ("agent.x", "agent.y")
 
 # (factor name, ((variable name, class count), ...)) in flat order
-Layout = Sequence[tuple[str, Sequence[tuple[str, int]]]]
+FactorTable = Sequence[tuple[str, Sequence[tuple[str, int]]]]
 Cell = tuple[int, int]
 
 
@@ -173,7 +173,7 @@ class GridWorldEnv(gym.Env[dict[str, np.ndarray], np.int64]):
     """Base of the pure-NumPy grid worlds; subclasses declare the layout, rules, stages and drawing.
 
     Subclasses set ENV_ID, CONFIG, ACTIONS, STATICS (entities that never move), ITEMS (entities that are
-    carried or sit in a receptacle) and RECEPTACLES, and implement `_factor_layout`, `_initial_state`,
+    carried or sit in a receptacle) and RECEPTACLES, and implement `_factor_table`, `_initial_state`,
     `_apply` (the action's skill), `_passive` (the world's own rules, every step, after the skill),
     `_stage_list`, `_draw` and `make_scripted_policy`.
 
@@ -209,7 +209,7 @@ class GridWorldEnv(gym.Env[dict[str, np.ndarray], np.int64]):
         self.factor_spec = FactorSpec(
             tuple(
                 Factor(f, tuple(Variable(v, 1, "class", "categorical", n) for v, n in variables))
-                for f, variables in self._factor_layout()
+                for f, variables in self._factor_table()
             ),
             action_n=len(self.ACTIONS),
         )
@@ -242,7 +242,7 @@ class GridWorldEnv(gym.Env[dict[str, np.ndarray], np.int64]):
         self._stages = tuple(self._stage_list())
 
     # --- what subclasses provide ---------------------------------------------------------------
-    def _factor_layout(self) -> Layout:
+    def _factor_table(self) -> FactorTable:
         raise NotImplementedError
 
     def _initial_state(self, rng: np.random.Generator) -> dict[str, int]:
@@ -267,10 +267,6 @@ class GridWorldEnv(gym.Env[dict[str, np.ndarray], np.int64]):
     @property
     def action_names(self) -> tuple[str, ...]:
         return self.ACTIONS
-
-    @property
-    def stage_names(self) -> tuple[str, ...]:
-        return tuple(s.name for s in self._stages)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)

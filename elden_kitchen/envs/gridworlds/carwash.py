@@ -9,10 +9,10 @@ import numpy as np
 
 from .base import (
     AGENT,
+    FactorTable,
     GridConfig,
     GridScriptedPolicy,
     GridWorldEnv,
-    Layout,
     Stage,
     StateView,
     Transition,
@@ -105,7 +105,7 @@ class CarWashEnv(GridWorldEnv):
     ITEMS = ("rag", "soap")
     RECEPTACLES = ("shelf", "sink", "bucket", "car")
 
-    def _factor_layout(self) -> Layout:
+    def _factor_table(self) -> FactorTable:
         n = self.size
         xy = (("x", n), ("y", n))
         return (

@@ -9,10 +9,10 @@ import numpy as np
 
 from .base import (
     AGENT,
+    FactorTable,
     GridConfig,
     GridScriptedPolicy,
     GridWorldEnv,
-    Layout,
     Stage,
     StateView,
     Transition,
@@ -120,7 +120,7 @@ class Minecraft2DEnv(GridWorldEnv):
 
     config: Minecraft2DConfig
 
-    def _factor_layout(self) -> Layout:
+    def _factor_table(self) -> FactorTable:
         n, cap = self.size, self.config.material_cap
         xy = (("x", n), ("y", n))
         inventory = tuple((m, cap + 1) for m in MATERIALS) + tuple((t, 2) for t in TOOLS)

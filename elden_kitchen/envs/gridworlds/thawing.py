@@ -9,10 +9,10 @@ import numpy as np
 
 from .base import (
     AGENT,
+    FactorTable,
     GridConfig,
     GridScriptedPolicy,
     GridWorldEnv,
-    Layout,
     Stage,
     StateView,
     Transition,
@@ -103,7 +103,7 @@ class ThawingEnv(GridWorldEnv):
 
     config: ThawingConfig
 
-    def _factor_layout(self) -> Layout:
+    def _factor_table(self) -> FactorTable:
         n = self.size
         return (
             ("agent", (("x", n), ("y", n), ("dir", 4))),
