@@ -37,8 +37,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .entities import FACTORS, factor_names
 from .factors import FactorSpec
-from .observation import FACTORS
 
 if TYPE_CHECKING:
     from .cooking import KitchenState
@@ -57,25 +57,33 @@ FORCE_FRACTION = 0.2  # of the child's weight: the least net contact force that 
 SQUEEZE_FRACTION = 0.5  # of a finger contact's force along the slide axis, for it to be the gripper's
 
 
-def _geom_factor_masks(sim: KitchenSim) -> np.ndarray:
-    """(ngeom,) bitmask of the factors each geom belongs to (0: the counter, the floor)."""
+def _geom_factor_masks(sim: KitchenSim, f: dict[str, int]) -> np.ndarray:
+    """(ngeom,) bitmask of the factors (indices `f`) each geom belongs to (0: the counter, the floor)."""
     m, ids = sim.model, sim.ids
     mask = np.zeros(m.ngeom, dtype=np.int64)
     fingers = {int(m.geom_bodyid[g]) for g in ids.pad_geoms} | set(ids.finger_bodies)
     for g in ids.arm_geoms:
-        mask[g] |= 1 << F["eef"]
+        mask[g] |= 1 << f["eef"]
         if int(m.geom_bodyid[g]) in fingers:
-            mask[g] |= 1 << F["gripper"]
-    for name, geoms in (
-        ("butter", (ids.butter_geom,)),
-        ("meatball", (ids.meatball_geom,)),
-        ("pot", ids.pot_geoms),
-        ("stove", ids.stove_geoms),
-        ("switch", ids.switch_geoms),
-    ):
-        for g in geoms:
-            mask[g] |= 1 << F[name]
+            mask[g] |= 1 << f["gripper"]
+    for e in ids.entities:  # each entity's geoms: its body's subtree
+        for g in e.geoms:
+            mask[g] |= 1 << f[e.name]
     return mask
+
+
+def _min_masses(sim: KitchenSim, f: dict[str, int]) -> np.ndarray:
+    """(n,) the mass [kg] a push must move, per factor (`Entity.mass_body`); inf for a fixture."""
+    m, ids = sim.model, sim.ids
+    mass = np.full(len(f), np.inf)
+    mass[f["eef"]] = float(m.body_subtreemass[m.body("panda/link0").id])
+    mass[f["gripper"]] = float(sum(m.body_mass[b] for b in ids.finger_bodies))
+    for e in sim.scene.entities:
+        if e.mass_body == "":
+            mass[f[e.name]] = float(m.body_subtreemass[ids.entity(e.name).body])
+        elif e.mass_body is not None:
+            mass[f[e.name]] = float(m.body_mass[m.body(e.mass_body).id])
+    return mass
 
 
 class DependencyTracker:
@@ -84,40 +92,30 @@ class DependencyTracker:
 
     def __init__(self, sim: KitchenSim):
         self.sim = sim
-        self._mask = _geom_factor_masks(sim)
+        self.factors = factor_names(sim.scene.entities)
+        """The factors in matrix order (the kitchen's `FACTORS`, or those of the sim's entity table)."""
+        f = {name: i for i, name in enumerate(self.factors)}
+        N = len(f)
+        self._f, self._n = f, N
+        self._mask = _geom_factor_masks(sim, f)
         self._edges = np.zeros((N, N + 1), dtype=bool)
         self._moved_any = np.zeros(N, dtype=bool)
         self._prev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._prev_state: KitchenState | None = None
         self._prev_time = 0.0
-        self._weld = getattr(sim, "_weld", None)
         m, ids = sim.model, sim.ids
         g = float(np.linalg.norm(m.opt.gravity))
-        mass = np.full(N, np.inf)  # the stove is a fixture: nothing pushes it
-        mass[F["eef"]] = float(m.body_subtreemass[m.body("panda/link0").id])
-        mass[F["gripper"]] = float(sum(m.body_mass[b] for b in ids.finger_bodies))
-        mass[F["butter"]] = float(m.body_subtreemass[ids.butter_body])
-        mass[F["meatball"]] = float(m.body_subtreemass[ids.meatball_body])
-        mass[F["pot"]] = float(m.body_subtreemass[ids.pot_body])
-        mass[F["switch"]] = float(m.body_mass[m.body("switch/rocker").id])
-        self._min_force = FORCE_FRACTION * mass * g  # (N,) [N]
+        self._min_force = FORCE_FRACTION * _min_masses(sim, f) * g  # (N,) [N]
         self._shift = np.arange(N, dtype=np.int64)
         self._bit = (1 << self._shift).astype(np.int64)
         self._diag = np.eye(N, dtype=bool)
+        # Rows 0, 1 (eef, gripper) are replaced by the tool's pose in `_poses`.
         self._pose_bodies = np.array(
-            [
-                ids.hand_body,
-                ids.hand_body,
-                ids.butter_body,
-                ids.meatball_body,
-                ids.pot_body,
-                ids.stove_body,
-                ids.switch_body,
-            ]
+            [ids.hand_body, ids.hand_body, *(ids.entity(n).body for n in self.factors[2:])]
         )
         self._fingers = (int(ids.finger_qpos[0]), int(ids.finger_qpos[1]))
         self._finger_joint = int(ids.finger_joints[0])
-        self._is_finger = (self._mask & (1 << F["gripper"])) != 0  # (ngeom,) finger geoms
+        self._is_finger = (self._mask & (1 << f["gripper"])) != 0  # (ngeom,) finger geoms
 
     # ------------------------------------------------------------------ per-step measurement
     def _poses(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -152,6 +150,7 @@ class DependencyTracker:
         if self._prev is None:
             self.begin()
             return
+        F = self._f
         pos, mat, sc = self._poses()
         ppos, pmat, psc = self._prev
         dpos = np.sqrt(((pos - ppos) ** 2).sum(axis=1))
@@ -167,7 +166,7 @@ class DependencyTracker:
         d = self.sim.data
         if d.ncon:
             self._contact_edges(moved)
-        if self._weld is not None and d.eq_active[self._weld] and moved[F["butter"]]:
+        if moved[F["butter"]] and self.sim.butter_welded:
             self._edges[F["butter"], F["pot"]] = True
 
         st, pst = self.sim.state, self._prev_state
@@ -183,6 +182,7 @@ class DependencyTracker:
         self._prev_time = float(d.time)
 
     def _contact_edges(self, moved: np.ndarray) -> None:
+        F, N = self._f, self._n
         d = self.sim.data
         ncon = d.ncon
         geoms = d.contact.geom[:ncon]
@@ -233,10 +233,11 @@ class DependencyTracker:
         targets: factors whose poses set the skill's motion (the end effector's goal);
         carried: objects in the hand during the skill, whose motion that goal sets too.
         """
+        F, N = self._f, self._n
         e = self._edges.copy()
         targets = tuple(targets)
         if self._moved_any[F["eef"]]:
-            e[F["eef"], ACTION] = True
+            e[F["eef"], N] = True  # the action column
             for t in targets:
                 e[F["eef"], F[t]] = True
         for c in carried:
@@ -244,7 +245,7 @@ class DependencyTracker:
                 for t in targets:
                     e[F[c], F[t]] = True
         if self._moved_any[F["gripper"]]:
-            e[F["gripper"], ACTION] = True
+            e[F["gripper"], N] = True
         np.fill_diagonal(e[:, :N], False)
         return e
 

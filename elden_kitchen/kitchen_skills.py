@@ -27,8 +27,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .entities import ENTITIES, factor_entities
 from .errors import ConfigError, InvalidActionError
-from .scene import ARM_ACTUATORS, ARM_JOINTS, COUNTER_TOP_Z, FINGER_JOINTS, GRIPPER_ACTUATOR, arm_home_qpos
+from .scene import (
+    ARM_ACTUATORS,
+    ARM_JOINTS,
+    COUNTER_TOP_Z,
+    FINGER_JOINTS,
+    GRIPPER_ACTUATOR,
+    arm_home_qpos,
+    resolve,
+)
 from .sim import KitchenSim
 from .skills.arm import ArmSpec
 from .skills.contact import GeomSet, contact_pairs, lowest_point, pads_touching
@@ -69,8 +78,10 @@ MOVE_TARGETS: dict[int, str] = {
 }
 """Which entity each MOVE_TO targets."""
 
-GRASPABLE = ("butter", "meatball", "pot")
-"""Objects the hand can hold (the pot by its handle)."""
+GRASPABLE = tuple(e.name for e in factor_entities() if e.grip is not None)
+"""Objects the hand can hold (the pot by its handle): the entities with a `grip` (`entities.GRASPABLE`)."""
+GRASP_PERIOD: dict[str, float | None] = {e.name: e.grip_period for e in ENTITIES if e.grip is not None}
+"""The symmetry of each graspable's grasp heading [rad] (None: any heading)."""
 
 PANDA = ArmSpec(
     arm_joints=ARM_JOINTS,
@@ -175,17 +186,16 @@ class KitchenSkills:
         )
         self.move, self.grasp = MoveTo(self.controller), Grasp(self.controller)
         self.drop, self.toggle = Drop(self.controller), Toggle(self.controller)
+        grippable = [e for e in factor_entities(sim.scene.entities) if e.grip is not None]
         self.objects = {
-            "butter": Held(ids.butter_body, GeomSet(m, [ids.butter_geom]), "butter"),
-            "meatball": Held(ids.meatball_body, GeomSet(m, [ids.meatball_geom]), "meatball"),
-            "pot": Held(ids.pot_body, GeomSet(m, ids.pot_geoms), "pot"),
+            e.name: Held(ids.entity(e.name).body, GeomSet(m, ids.entity(e.name).geoms), e.name)
+            for e in grippable
         }
         self._base = np.array(sim.data.xpos[m.body("panda/link0").id][:2])
         # Half width the fingers close across [m]: the butter's face, the meatball, the handle's side.
         half = {
-            "butter": float(m.geom_size[ids.butter_geom][0]),
-            "meatball": float(m.geom_size[ids.meatball_geom][0]),
-            "pot": float(m.geom_size[ids.pot_handle_geom][1]),
+            e.name: float(m.geom_size[resolve(m, "geom", f"{e.name}/{e.grip}")][e.grip_axis])
+            for e in grippable
         }
         self.preshape = {k: v + self.params.preshape_margin for k, v in half.items()}
         # The Panda's tool heading is about joint1 + (home joint7 - joint7) in a top-down pose: the
@@ -203,7 +213,7 @@ class KitchenSkills:
     def held(self) -> str | None:
         """The object both pads touch ("butter", "meatball", "pot"), or None."""
         pairs = contact_pairs(self.sim.data)
-        for name in GRASPABLE:
+        for name in self.objects:
             left, right = pads_touching(pairs, self.controller.pads, self.objects[name].geoms)
             if left and right:
                 return name
@@ -321,7 +331,7 @@ class KitchenSkills:
         if target in ("butter", "meatball", "pot_handle"):
             obj = "pot" if target == "pot_handle" else target
             grasp = self.grasp_pose(obj)
-            period = {"butter": np.pi / 2, "meatball": None, "pot": np.pi}[obj]
+            period = GRASP_PERIOD[obj]
             return self._move(
                 grasp.position,
                 None if period is None else grasp.yaw,
@@ -397,10 +407,10 @@ class KitchenSkills:
         if held is not None:
             return self._precondition(name, f"the hand already holds the {held}")
         tool, _ = self.controller.tool_pose()
-        candidates = [o for o in GRASPABLE if not (o == "butter" and self.sim.state.butter_melted)]
+        candidates = [o for o in self.objects if not (o == "butter" and self.sim.state.butter_melted)]
         poses = {o: self.grasp_pose(o) for o in candidates}
         nearest = min(candidates, key=lambda o: float(np.linalg.norm(poses[o].position - tool)))
-        period = {"butter": np.pi / 2, "meatball": None, "pot": np.pi}[nearest]
+        period = GRASP_PERIOD[nearest]
         return self.grasp(
             self.objects[nearest], poses[nearest], period=period, opening=self.preshape[nearest], name=name
         )

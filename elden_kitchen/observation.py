@@ -16,59 +16,63 @@ MuJoCo's w-x-y-z order, their sign kept continuous along an episode (w >= 0 at r
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from functools import lru_cache
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .entities import ENTITIES, Entity, factor_entities, factor_names, pos_variable, quat_variable
+from .entities import POS_RANGE as POS_RANGE  # re-exported: the old import path
+from .entities import SWITCH_RANGE as SWITCH_RANGE
+from .errors import ConfigError
 from .factors import Factor, FactorSpec, Variable
 from .scene import FINGER_OPEN
 
 if TYPE_CHECKING:
     from .sim import KitchenSim
 
-FACTORS = ("eef", "gripper", "butter", "meatball", "pot", "stove", "switch")
-SWITCH_RANGE = (-0.3, 0.3)  # assets/kitchen/switch.xml hinge range [rad]
+FACTORS = factor_names()
+"""The kitchen's factors in observation order (`entities.FACTORS`)."""
+
+# How each non-pose variable of an entity's factor is measured ("pos" and "quat" come from its body).
+READINGS: dict[tuple[str, str], Callable[[KitchenSim], float]] = {
+    ("butter", "melt"): lambda sim: sim.state.butter_melt,
+    ("meatball", "cook"): lambda sim: sim.state.meatball_cook,
+    ("meatball", "status"): lambda sim: float(sim.state.meatball_status),
+    ("stove", "on"): lambda sim: float(sim.state.stove_on),
+    ("stove", "heat"): lambda sim: sim.state.heat,
+    ("switch", "angle"): lambda sim: float(np.clip(sim.data.qpos[sim.ids.switch_qpos], *SWITCH_RANGE)),
+}
 
 
-POS_RANGE = (-1.5, 2.0)  # [m] every position axis is clipped to this: the room around the counter
-# (x, y within the counter's +-0.7 m plus margin, z from the floor at 0 to above the arm's reach)
+def kitchen_factor_spec(
+    n_actions: int = 0, action_size: int = 0, entities: tuple[Entity, ...] = ENTITIES
+) -> FactorSpec:
+    """The factor spec of the kitchen's state; give `n_actions` (skills) or `action_size` (low level).
 
-
-def _pos() -> Variable:
-    return Variable("pos", 3, "m", low=POS_RANGE[0], high=POS_RANGE[1])
-
-
-def _quat() -> Variable:
-    return Variable("quat", 4, "1", low=-1.0, high=1.0)
-
-
-def kitchen_factor_spec(n_actions: int = 0, action_size: int = 0) -> FactorSpec:
-    """The factor spec of the kitchen's state; give `n_actions` (skills) or `action_size` (low level)."""
+    The arm's factors, then one factor per row of `entities` (default the kitchen's), in factor order."""
     factors = (
-        Factor("eef", (_pos(), _quat())),
+        Factor("eef", (pos_variable(), quat_variable())),
         Factor("gripper", (Variable("opening", 1, "m", low=0.0, high=2 * FINGER_OPEN),)),
-        Factor("butter", (_pos(), _quat(), Variable("melt", 1, "1", low=0.0, high=1.0))),
-        Factor(
-            "meatball",
-            (
-                _pos(),
-                Variable("cook", 1, "1", low=0.0, high=1.0),
-                Variable("status", 1, "class", "categorical", 3),
-            ),
-        ),
-        Factor("pot", (_pos(), _quat())),
-        Factor(
-            "stove",
-            (
-                _pos(),
-                Variable("on", 1, "class", "categorical", 2),
-                Variable("heat", 1, "1", low=0.0, high=1.0),
-            ),
-        ),
-        Factor("switch", (_pos(), Variable("angle", 1, "rad", low=SWITCH_RANGE[0], high=SWITCH_RANGE[1]))),
+        *(Factor(e.name, e.variables) for e in factor_entities(entities)),
     )
-    assert tuple(f.name for f in factors) == FACTORS
     return FactorSpec(factors, action_n=n_actions, action_size=action_size)
+
+
+@lru_cache(maxsize=8)
+def _plan(entities: tuple[Entity, ...]) -> tuple[tuple[str, tuple[str, ...]], ...]:
+    """(entity, names of its variables after "pos") in factor order, checked against READINGS once."""
+    out = []
+    for e in factor_entities(entities):
+        rest = tuple(v.name for v in e.variables[1:])
+        missing = [v for v in rest if v != "quat" and (e.name, v) not in READINGS]
+        if missing:
+            raise ConfigError(
+                f"entity {e.name!r}: no reading for variable(s) {missing}; add them to READINGS"
+            )
+        out.append((e.name, rest))
+    return tuple(out)
 
 
 def _continuous(q: np.ndarray, prev: np.ndarray | None) -> np.ndarray:
@@ -84,7 +88,7 @@ def observe(sim: KitchenSim, prev: dict[str, np.ndarray] | None = None) -> dict[
 
     prev: the previous observation of the episode; quaternion signs are chosen continuous with it.
     """
-    d, ids, st = sim.data, sim.ids, sim.state
+    d, ids = sim.data, sim.ids
     tcp_quat = np.empty(4)
     import mujoco
 
@@ -93,18 +97,14 @@ def observe(sim: KitchenSim, prev: dict[str, np.ndarray] | None = None) -> dict[
     def quat(name: str, q: np.ndarray) -> np.ndarray:
         return _continuous(q, None if prev is None else prev[name][3:7])
 
-    butter_p, butter_q = d.xpos[ids.butter_body], quat("butter", d.xquat[ids.butter_body])
-    pot_p, pot_q = d.xpos[ids.pot_body], quat("pot", d.xquat[ids.pot_body])
-    angle = float(np.clip(d.qpos[ids.switch_qpos], *SWITCH_RANGE))
     out = {
         "eef": np.concatenate([d.site_xpos[ids.tcp_site], quat("eef", tcp_quat)]),
         "gripper": np.array([float(np.clip(d.qpos[ids.finger_qpos].sum(), 0.0, 2 * FINGER_OPEN))]),
-        "butter": np.concatenate([butter_p, butter_q, [st.butter_melt]]),
-        "meatball": np.concatenate(
-            [d.xpos[ids.meatball_body], [st.meatball_cook, float(st.meatball_status)]]
-        ),
-        "pot": np.concatenate([pot_p, pot_q]),
-        "stove": np.concatenate([d.xpos[ids.stove_body], [float(st.stove_on), st.heat]]),
-        "switch": np.concatenate([d.xpos[ids.switch_body], [angle]]),
     }
+    for name, rest in _plan(sim.scene.entities):
+        body = ids.entity(name).body
+        parts = [d.xpos[body]]
+        for v in rest:
+            parts.append(quat(name, d.xquat[body]) if v == "quat" else [READINGS[name, v](sim)])
+        out[name] = np.concatenate(parts)
     return {k: np.asarray(v, dtype=np.float32) for k, v in out.items()}

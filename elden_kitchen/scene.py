@@ -20,14 +20,15 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from .entities import ENTITIES, Entity, check_entities
+from .entities import FIXTURES as FIXTURES  # re-exported: the old import path
+from .entities import FREE_OBJECTS as FREE_OBJECTS
 from .errors import InvalidNameError
 
 ARM_JOINTS = tuple(f"panda/joint{i}" for i in range(1, 8))
 FINGER_JOINTS = ("panda/finger_left", "panda/finger_right")
 ARM_ACTUATORS = tuple(f"panda/actuator{i}" for i in range(1, 8))
 GRIPPER_ACTUATOR = "panda/gripper"
-FREE_OBJECTS = ("pot", "butter", "meatball")
-FIXTURES = ("stove", "switch")
 CAMERAS = ("overview", "front", "stove/stove_close")
 
 # Counter top height [m] (arena.xml) and the gripper's opening range [m] per finger.
@@ -77,8 +78,45 @@ def asset_dir() -> Path:
 
 
 @dataclass(frozen=True)
+class EntityIds:
+    """One entity's ids (`entities.Entity`): its root body, its geoms (the body's subtree), and, for a
+    free object, the start of its 7 free-joint qpos entries and 6 dofs (-1 for a fixture)."""
+
+    name: str
+    body: int
+    geoms: tuple[int, ...]
+    qpos: int = -1
+    dof: int = -1
+
+
+def _subtree_geoms(m: mujoco.MjModel, body: int) -> tuple[int, ...]:
+    bodies = {body}
+    for b in range(m.nbody):
+        if b != body and int(m.body_parentid[b]) in bodies:
+            bodies.add(b)
+    return tuple(g for g in range(m.ngeom) if int(m.geom_bodyid[g]) in bodies)
+
+
+def entity_ids(m: mujoco.MjModel, entities: tuple[Entity, ...] = ENTITIES) -> tuple[EntityIds, ...]:
+    """The ids of every entity of the table, in its order."""
+    out = []
+    for e in entities:
+        body = resolve(m, "body", e.body)
+        qpos = dof = -1
+        if e.free:
+            j = resolve(m, "joint", f"{e.name}/free/")
+            qpos, dof = int(m.jnt_qposadr[j]), int(m.jnt_dofadr[j])
+        out.append(EntityIds(e.name, body, _subtree_geoms(m, body), qpos, dof))
+    return tuple(out)
+
+
+@dataclass(frozen=True)
 class SceneIds:
-    """Ids resolved once by name. qpos/dof addresses are into data.qpos / data.qvel."""
+    """Ids resolved once by name. qpos/dof addresses are into data.qpos / data.qvel.
+
+    `entities` has every entity's ids (`entity(name)`); the named fields are the ones the hot paths
+    and the cooking's measurements read.
+    """
 
     arm_joints: tuple[int, ...]
     arm_qpos: np.ndarray  # (7,)
@@ -124,18 +162,22 @@ class SceneIds:
     meatball_dof: int
     meatball_geom: int
     cameras: tuple[int, ...]
+    entities: tuple[EntityIds, ...] = ()
+
+    def entity(self, name: str) -> EntityIds:
+        """The ids of entity `name`; an unknown name lists the valid ones."""
+        for e in self.entities:
+            if e.name == name:
+                return e
+        raise InvalidNameError("entity", name, [e.name for e in self.entities])
 
     @classmethod
-    def from_model(cls, m: mujoco.MjModel) -> SceneIds:
+    def from_model(cls, m: mujoco.MjModel, entities: tuple[Entity, ...] = ENTITIES) -> SceneIds:
         def r(kind: str, name: str) -> int:
             return resolve(m, kind, name)
 
         def subtree_geoms(body: int) -> tuple[int, ...]:
-            bodies = {body}
-            for b in range(m.nbody):
-                if b != body and int(m.body_parentid[b]) in bodies:
-                    bodies.add(b)
-            return tuple(g for g in range(m.ngeom) if int(m.geom_bodyid[g]) in bodies)
+            return _subtree_geoms(m, body)
 
         arm_joints = tuple(r("joint", j) for j in ARM_JOINTS)
         fingers = (r("joint", FINGER_JOINTS[0]), r("joint", FINGER_JOINTS[1]))
@@ -194,6 +236,7 @@ class SceneIds:
             meatball_dof=int(m.jnt_dofadr[free["meatball"]]),
             meatball_geom=r("geom", "meatball/ball"),
             cameras=tuple(r("camera", c) for c in CAMERAS),
+            entities=entity_ids(m, entities),
         )
 
 
@@ -204,39 +247,41 @@ class Scene:
     model: mujoco.MjModel
     ids: SceneIds
     xml: str
+    entities: tuple[Entity, ...] = ENTITIES
 
     def make_data(self) -> mujoco.MjData:
         return mujoco.MjData(self.model)
 
 
-def _compose() -> tuple[str, dict[str, bytes]]:
+def _compose(entities: tuple[Entity, ...]) -> tuple[str, dict[str, bytes]]:
     from dm_control import mjcf
 
     root = asset_dir()
     arena = mjcf.from_path(str(root / "kitchen" / "arena.xml"))
     arm = mjcf.from_path(str(root / "panda" / "panda.xml"))
     arena.find("site", "arm_mount").attach(arm)
-    for name in FIXTURES:
-        frame = arena.worldbody.attach(mjcf.from_path(str(root / "kitchen" / f"{name}.xml")))
-        frame.pos = [0.5, 0.0, COUNTER_TOP_Z]  # moved per episode by the layout
-    for i, name in enumerate(FREE_OBJECTS):
-        frame = arena.worldbody.attach(mjcf.from_path(str(root / "kitchen" / f"{name}.xml")))
-        frame.add("freejoint", name="free")
-        frame.pos = [0.4, -0.3 + 0.3 * i, COUNTER_TOP_Z + 0.05]
+    # Fixtures first, then the free objects, each in table order (the model's body order).
+    for e in sorted(entities, key=lambda e: e.free):
+        frame = arena.worldbody.attach(mjcf.from_path(str(root / e.asset)))  # an absolute asset wins
+        if e.free:
+            frame.add("freejoint", name="free")
+        x, y, dz = e.spawn
+        frame.pos = [x, y, COUNTER_TOP_Z + dz]  # moved per episode by the layout
     return arena.to_xml_string(), arena.get_assets()
 
 
-@lru_cache(maxsize=1)
-def _compiled_xml() -> tuple[str, tuple[tuple[str, bytes], ...]]:
-    xml, assets = _compose()
+@lru_cache(maxsize=4)
+def _compiled_xml(entities: tuple[Entity, ...]) -> tuple[str, tuple[tuple[str, bytes], ...]]:
+    xml, assets = _compose(entities)
     return xml, tuple(sorted(assets.items()))
 
 
-def build_scene() -> Scene:
-    """Compose and compile the kitchen. Each call returns a fresh `MjModel` (safe to modify per env)."""
-    xml, assets = _compiled_xml()
+def build_scene(entities: tuple[Entity, ...] = ENTITIES) -> Scene:
+    """Compose and compile the kitchen with the objects of `entities` (default: the kitchen's table,
+    `elden_kitchen.entities.ENTITIES`). Each call returns a fresh `MjModel` (safe to modify per env)."""
+    xml, assets = _compiled_xml(check_entities(tuple(entities)))
     model = mujoco.MjModel.from_xml_string(xml, dict(assets))
-    return Scene(model=model, ids=SceneIds.from_model(model), xml=xml)
+    return Scene(model=model, ids=SceneIds.from_model(model, entities), xml=xml, entities=tuple(entities))
 
 
 def arm_home_qpos(model: mujoco.MjModel) -> np.ndarray:

@@ -79,7 +79,6 @@ _BAD_WARNINGS = {
     int(mujoco.mjtWarning.mjWARN_BADQACC): "bad qacc (NaN or huge)",
     int(mujoco.mjtWarning.mjWARN_BADCTRL): "bad ctrl (NaN or huge)",
 }
-_OBJECTS = ("pot", "butter", "meatball")
 # Colours show progress in this many levels: finer than 8-bit colour, and a colour is rewritten only
 # when its level changes, which spares the per-call cost while the heat creeps toward 1. Progress 1 (and
 # 0) is exact.
@@ -265,7 +264,7 @@ class KitchenSim:
         if scene is None:
             scene = build_scene()
         else:
-            scene = Scene(model=copy.copy(scene.model), ids=scene.ids, xml=scene.xml)
+            scene = Scene(model=copy.copy(scene.model), ids=scene.ids, xml=scene.xml, entities=scene.entities)
         self.scene = scene
         self.model: mujoco.MjModel = scene.model
         self.ids = scene.ids
@@ -293,9 +292,10 @@ class KitchenSim:
         self._rng = np.random.default_rng()
         self._pending = 0
         self._shown: tuple[int, ...] | None = None
-        self._bodies = {"pot": ids.pot_body, "butter": ids.butter_body, "meatball": ids.meatball_body}
-        self._qadr = {"pot": ids.pot_qpos, "butter": ids.butter_qpos, "meatball": ids.meatball_qpos}
-        self._dadr = {"pot": ids.pot_dof, "butter": ids.butter_dof, "meatball": ids.meatball_dof}
+        free = [e for e in ids.entities if e.qpos >= 0]
+        self._bodies = {e.name: e.body for e in free}
+        self._qadr = {e.name: e.qpos for e in free}
+        self._dadr = {e.name: e.dof for e in free}
         self._contact_pairs = ([ids.pot_bottom_geom, ids.burner_geom], [ids.burner_geom, ids.pot_bottom_geom])
         bodies = (ids.pot_body, ids.butter_body, ids.meatball_body)
         self._obj_slice = slice(min(bodies), max(bodies) + 1)
@@ -353,11 +353,13 @@ class KitchenSim:
                 self._rng = np.random.default_rng(seed)
             else:
                 seed = int(self._rng.integers(2**31))
-            layout = sample_layout(int(seed), self.layout_params)
+            layout = sample_layout(int(seed), self.layout_params, self.scene.entities)
         m, d = self.model, self.data
         for k, v in self._pristine.items():
             getattr(m, k)[...] = v
-        apply_layout(m, d, self.ids, layout)  # mj_resetData (weld inactive) and mj_forward
+        apply_layout(
+            m, d, self.ids, layout, self.scene.entities
+        )  # mj_resetData (weld inactive) and mj_forward
         for _ in range(self._settle_steps):
             mujoco.mj_step2(m, d)
             mujoco.mj_step1(m, d)
@@ -484,7 +486,7 @@ class KitchenSim:
         return _FACTS[code]
 
     def object_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
-        """World pose of "pot", "butter" or "meatball": position (3,) [m], quaternion wxyz (4,) (copies)."""
+        """World pose of a free object ("pot", "butter", "meatball"): position (3,) [m], quaternion wxyz (4,) (copies)."""
         b = self._body(name)
         return self.data.xpos[b].copy(), self.data.xquat[b].copy()
 
@@ -558,7 +560,7 @@ class KitchenSim:
     # ------------------------------------------------------------------ internals
     def _body(self, name: str) -> int:
         if name not in self._bodies:
-            raise InvalidNameError("object", name, _OBJECTS)
+            raise InvalidNameError("object", name, self._bodies)
         return self._bodies[name]
 
     def _advance(self) -> None:

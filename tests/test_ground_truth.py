@@ -12,10 +12,11 @@ import numpy as np
 import pytest
 
 import elden_kitchen  # noqa: F401
+from elden_kitchen.entities import GRASPABLE, entity
 from elden_kitchen.scene import COUNTER_TOP_Z
 
-MOVABLE = ("butter", "meatball", "pot")
-REST_Z = {"butter": 0.015, "meatball": 0.02, "pot": 0.0}
+MOVABLE = GRASPABLE
+REST_Z = {name: entity(name).rest_z for name in MOVABLE}
 SHIFT = 0.04  # [m]
 
 

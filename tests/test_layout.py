@@ -13,9 +13,7 @@ from elden_kitchen.skills.ik import ArmIK, IKParams, rotation_z_down
 
 
 def _as_array(layout: Layout) -> np.ndarray:
-    return np.array(
-        [v for f in dataclasses.fields(Layout) if f.name != "seed" for v in np.ravel(getattr(layout, f.name))]
-    )
+    return np.array([v for _, xy in layout.positions for v in xy] + [yaw for _, yaw in layout.yaws])
 
 
 def test_same_seed_same_layout_bit_for_bit():

@@ -14,7 +14,7 @@ from ..cooking import CookingParams
 from ..dependencies import DependencyTracker, variable_level
 from ..errors import ConfigError, InvalidActionError, PhysicsError
 from ..layout import LayoutParams
-from ..observation import FACTORS, POS_RANGE, kitchen_factor_spec, observe
+from ..observation import POS_RANGE, kitchen_factor_spec, observe
 from ..scene import COUNTER_TOP_Z
 from ..sim import KitchenSim
 from ..task import STAGES, Predicates, check_task, normalized_stage, task_success
@@ -23,7 +23,6 @@ _RENDER_CAMERAS = ("overview", "front", "stove/stove_close")
 LABELS = ("rules", "counterfactual")
 """What `info["local_dependencies"]` means: "rules" (the fast default, `elden_kitchen.dependencies`) or
 "counterfactual" (re-simulated interventions, `elden_kitchen.counterfactual`)."""
-_FREE_OBJECTS = ("pot", "butter", "meatball")
 # An object whose body is this far below the counter top has left the counter: the arm (based on the
 # counter) cannot reach it there, so the task can no longer be solved.
 OFF_COUNTER_DROP = 0.05  # [m]
@@ -122,7 +121,9 @@ class _KitchenBase(gym.Env):
         self.render_mode = render_mode
         self.config = config
         self.sim = KitchenSim(cooking=config.cooking, layout_params=config.layout)
-        self.factor_spec = kitchen_factor_spec(**spec_kwargs)
+        self.factor_spec = kitchen_factor_spec(
+            spec_kwargs.get("n_actions", 0), spec_kwargs.get("action_size", 0)
+        )
         self.observation_space = self.factor_spec.observation_space()
         self._low = {f.name: f.low.astype(np.float32) for f in self.factor_spec.factors}
         self._high = {f.name: f.high.astype(np.float32) for f in self.factor_spec.factors}
@@ -223,12 +224,12 @@ class _KitchenBase(gym.Env):
 
     def _reset_info(self, obs: dict[str, np.ndarray]) -> dict:
         """The info of `reset`: no transition yet, so the dependency matrices are all False."""
-        n, flat = len(FACTORS), self.factor_spec.flatten(obs)
+        n, flat = self.factor_spec.n_factors, self.factor_spec.flatten(obs)
         return self._info(self.sim.predicates, np.zeros((n, n + 1), dtype=bool), flat, flat)
 
     def _physics_error(self, err: PhysicsError, obs_before: dict[str, np.ndarray]) -> tuple:
         self._broken = True
-        n = len(FACTORS)
+        n = self.factor_spec.n_factors
         info = {
             "physics_error": str(err),
             "stages": {s: False for s in STAGES},
@@ -246,8 +247,10 @@ class _KitchenBase(gym.Env):
         OFF_COUNTER_DROP, and those outside POS_RANGE or non-finite (the simulation sent them flying:
         their observation would be clipped), read from the unclipped simulation."""
         off, out = [], []
-        for name in _FREE_OBJECTS:
-            p = self.sim.data.xpos[getattr(self.sim.ids, f"{name}_body")]
+        for e in self.sim.ids.entities:
+            if e.qpos < 0:  # a fixture
+                continue
+            name, p = e.name, self.sim.data.xpos[e.body]
             if not (np.isfinite(p).all() and ((POS_RANGE[0] <= p) & (p <= POS_RANGE[1])).all()):
                 out.append(name)
             elif p[2] < COUNTER_TOP_Z - OFF_COUNTER_DROP:
