@@ -200,6 +200,97 @@ class KitchenState:
         return self.meatball_status == MeatballStatus.OVERCOOKED
 
 
+# ---------------------------------------------------------------------------- what each rule reads
+STATE_FACTORS: dict[str, str] = {
+    "switch_on": "stove",  # the stove is on iff the switch latch is
+    "heat": "stove",
+    "butter_melt": "butter",
+    "meatball_cook": "meatball",
+    "meatball_status": "meatball",
+}
+"""The factor each `KitchenState` field belongs to (the observation's variable)."""
+FACT_FACTORS: dict[str, tuple[str, ...]] = {
+    "switch_past_on": ("switch",),
+    "switch_past_off": ("switch",),
+    "pot_on_burner": ("pot", "stove"),
+    "butter_in_pot": ("butter", "pot"),
+    "meatball_in_pot": ("meatball", "pot"),
+}
+"""The factors whose state each `Facts` boolean is measured from."""
+
+
+@dataclass(frozen=True)
+class Rule:
+    """One rule of `transition`: the state fields it writes and everything it reads to write them.
+
+    name: what the rule is
+    writes: the `KitchenState` fields it sets (all of one factor)
+    reads_state: the fields of the previous state it reads
+    reads_facts: the facts it reads, directly or through the latch's new state (every heated rule
+        reads the switch through `switch_on`)
+
+    The declaration is checked against `transition` by tests/test_cooking_rules.py: changing an input
+    outside a rule's reads never changes what the rule writes. The ground truth's state-machine rows
+    (`dependencies.DependencyTracker`) are derived from it: when a rule's fields change, its factor
+    depends on the factors of what it reads (`parents`).
+    """
+
+    name: str
+    writes: tuple[str, ...]
+    reads_state: tuple[str, ...]
+    reads_facts: tuple[str, ...]
+
+    @property
+    def child(self) -> str:
+        """The factor the rule writes."""
+        return STATE_FACTORS[self.writes[0]]
+
+    @property
+    def parents(self) -> tuple[str, ...]:
+        """The factors of what the rule reads, in `FACTORS` order of first mention, without its own."""
+        out: list[str] = []
+        for f in [STATE_FACTORS[s] for s in self.reads_state] + [
+            x for fact in self.reads_facts for x in FACT_FACTORS[fact]
+        ]:
+            if f != self.child and f not in out:
+                out.append(f)
+        return tuple(out)
+
+
+_SWITCH = ("switch_past_on", "switch_past_off")
+RULES: tuple[Rule, ...] = (
+    Rule("switch latch", ("switch_on",), ("switch_on",), _SWITCH),
+    Rule("burner heat", ("heat",), ("heat", "switch_on"), _SWITCH),
+    Rule(
+        "butter melts in the heated pot",
+        ("butter_melt",),
+        ("heat", "switch_on", "butter_melt"),
+        (*_SWITCH, "pot_on_burner", "butter_in_pot"),
+    ),
+    Rule(
+        "meatball cooks (melted butter) or overcooks",
+        ("meatball_cook", "meatball_status"),
+        ("heat", "switch_on", "butter_melt", "meatball_cook", "meatball_status"),
+        (*_SWITCH, "pot_on_burner", "meatball_in_pot"),
+    ),
+)
+"""Every rule of `transition`, with what it reads (see `Rule`)."""
+
+WAKES: tuple[str, ...] = ("switch_past_on",)
+"""The facts that can wake a state at rest (`at_rest`): only switching on starts anything."""
+
+
+def at_rest(state: KitchenState) -> bool:
+    """Cold and off: no rule changes this state, whatever the time step, unless a fact of `WAKES` holds
+    (the early part of every episode; the simulation then skips `transition`)."""
+    return state.heat == 0.0 and not state.switch_on
+
+
+def idle(state: KitchenState, facts: Facts) -> bool:
+    """`transition(state, facts, dt)` returns `state` unchanged for every dt (tested)."""
+    return at_rest(state) and not any(getattr(facts, f) for f in WAKES)
+
+
 def initial_state() -> KitchenState:
     """Switch off, burner cold, butter solid, meatball raw."""
     return KitchenState()

@@ -21,9 +21,10 @@ marks child <- parent (factor level) when:
    `eef <- target` when the end effector moved, and `object <- target` for an object whose motion the
    goal sets (carried in the hand: the butter brought above the pot depends on where the pot is; the
    rocker a toggle presses).
-5. **state machines**, compared step by step: stove on/heat changed -> `stove <- switch`; melt progressed
-   -> `butter <- pot, stove, switch`; cook progressed or the status changed -> `meatball <- butter, pot,
-   stove, switch`.
+5. **state machines**, compared step by step and derived from what each cooking rule declares it reads
+   (`cooking.RULES`): when the fields a rule writes change, its factor depends on the factors of what
+   it reads. Stove on/heat changed -> `stove <- switch`; melt progressed -> `butter <- pot, stove,
+   switch`; cook progressed or the status changed -> `meatball <- butter, pot, stove, switch`.
 
 Self edges are excluded. The factor-level matrix has shape (N, N + 1): child x (parents, action last).
 The variable-level matrix (on request) marks every variable of a child factor that changed during the
@@ -37,6 +38,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .cooking import RULES
 from .entities import FACTORS, factor_names
 from .factors import FactorSpec
 
@@ -52,7 +54,8 @@ ACTION = N  # column index of the action
 MOVE_SPEED = 5e-3  # [m/s]
 TURN_SPEED = 5e-2  # [rad/s]
 SCALAR_RATE = 2.5e-3  # gripper opening [m/s], switch angle [rad/s]
-CHANGE_EPS = 1e-9  # melt, cook, heat: any change
+CHANGE_EPS = 1e-9  # the heat approaches its target only asymptotically: smaller changes are none
+_CHANGE = {"heat": CHANGE_EPS}  # per cooking state field, the change that counts (others: any)
 FORCE_FRACTION = 0.2  # of the child's weight: the least net contact force that counts as pushing it
 SQUEEZE_FRACTION = 0.5  # of a finger contact's force along the slide axis, for it to be the gripper's
 
@@ -115,7 +118,11 @@ class DependencyTracker:
         )
         self._fingers = (int(ids.finger_qpos[0]), int(ids.finger_qpos[1]))
         self._finger_joint = int(ids.finger_joints[0])
-        self._is_finger = (self._mask & (1 << f["gripper"])) != 0  # (ngeom,) finger geoms
+        self._is_finger = (self._mask & (1 << f["gripper"])) != 0
+        # The state machines' rows, from what each cooking rule declares it reads (`cooking.RULES`).
+        self._rules = [
+            (r.writes, f[r.child], [f[p] for p in r.parents]) for r in RULES
+        ]  # (ngeom,) finger geoms
 
     # ------------------------------------------------------------------ per-step measurement
     def _poses(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -170,13 +177,12 @@ class DependencyTracker:
             self._edges[F["butter"], F["pot"]] = True
 
         st, pst = self.sim.state, self._prev_state
-        if pst is not None:
-            if st.stove_on != pst.stove_on or abs(st.heat - pst.heat) > CHANGE_EPS:
-                self._edges[F["stove"], F["switch"]] = True
-            if st.butter_melt > pst.butter_melt:
-                self._edges[F["butter"], [F["pot"], F["stove"], F["switch"]]] = True
-            if st.meatball_cook > pst.meatball_cook or st.meatball_status != pst.meatball_status:
-                self._edges[F["meatball"], [F["butter"], F["pot"], F["stove"], F["switch"]]] = True
+        if pst is not None and st is not pst:
+            for fields, child, parents in self._rules:
+                for name in fields:
+                    if abs(getattr(st, name) - getattr(pst, name)) > _CHANGE.get(name, 0.0):
+                        self._edges[child, parents] = True
+                        break
         self._prev = (pos, mat, sc)
         self._prev_state = st
         self._prev_time = float(d.time)

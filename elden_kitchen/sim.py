@@ -38,7 +38,7 @@ import mujoco
 import numpy as np
 
 from .appearance import burner_emission, burner_rgba, butter_rgba, meatball_rgba
-from .cooking import CookingParams, Facts, KitchenState, initial_state, transition
+from .cooking import WAKES, CookingParams, Facts, KitchenState, at_rest, idle, initial_state, transition
 from .errors import ConfigError, InvalidNameError, PhysicsError
 from .layout import Layout, LayoutParams, apply_layout, sample_layout
 from .scene import Scene, build_scene, resolve
@@ -324,13 +324,26 @@ class KitchenSim:
         self.layout: Layout | None = None
 
     # ------------------------------------------------------------------ copies
-    _LIVE = ("_views", "_ctrl", "_warnings")
+    _LIVE = ("_views", "_ctrl", "_warnings", "_woken")
 
     def _bind_views(self) -> None:
         """The persistent views into `data` (a copy of the sim needs its own, on its own data)."""
         self._views = _Views(self.data)
         self._ctrl = self.data.ctrl  # a view, valid for the data's lifetime
         self._warnings = [self.data.warning[i] for i in _BAD_WARNINGS]  # live views
+        # Cheap tests of the facts that wake a cooking state at rest (`cooking.WAKES`), without
+        # measuring every fact: while none holds, the physics loop skips the cooking.
+        qpos, switch, on_angle = self._views.qpos, self.ids.switch_qpos, self.cooking.switch_on_angle
+        wake_tests: dict[str, Callable[[], bool]] = {
+            "switch_past_on": lambda: not qpos[switch] < on_angle,
+        }
+        missing = sorted(set(WAKES) - set(wake_tests))
+        if missing:
+            raise ConfigError(
+                f"KitchenSim has no physics test for the waking fact(s) {missing} (cooking.WAKES)"
+            )
+        tests = [wake_tests[f] for f in WAKES]
+        self._woken: Callable[[], bool] = tests[0] if len(tests) == 1 else (lambda: any(t() for t in tests))
 
     def __getstate__(self) -> dict:
         # pickle and copy.deepcopy would turn the views into detached arrays: rebuilt on the copy.
@@ -414,7 +427,7 @@ class KitchenSim:
         """`n` physics steps (with `ramp`, data.ctrl = ramp[i] before step i), facts and cooking."""
         m, d, k = self.model, self.data, self.fact_substeps
         step1, step2 = mujoco.mj_step1, mujoco.mj_step2
-        qpos, switch, on_angle = self._views.qpos, self._consts[0], self._consts[3]
+        woken = self._woken
         now = self._ctrl
         stale = False
         pending = self._pending
@@ -425,10 +438,9 @@ class KitchenSim:
             step1(m, d)  # kinematics, collisions and constraints at the new state
             pending += 1
             if pending >= k:
-                st = self.state
-                if st.heat == 0.0 and not st.switch_on and qpos[switch] < on_angle:
-                    # Cold, off and not switched on: `_advance` would only measure the facts (the
-                    # early part of every episode); they are measured once, at the end.
+                if at_rest(self.state) and not woken():
+                    # At rest and nothing of `cooking.WAKES` holds: `_advance` would only measure the
+                    # facts (the early part of every episode); they are measured once, at the end.
                     stale = True
                 else:
                     self._pending = pending
@@ -569,8 +581,7 @@ class KitchenSim:
         facts = self.measure_facts()
         self.facts = facts
         st = self.state
-        if st.heat == 0.0 and not st.switch_on and not facts.switch_past_on:
-            # Cold and off, and not switched on: `transition` returns the state unchanged (tested).
+        if idle(st, facts):  # `transition` would return the state unchanged (tested)
             return
         new = transition(st, facts, dt, self.cooking)
         if new.butter_melt >= 1.0 and st.butter_melt < 1.0:
