@@ -28,6 +28,7 @@ import math
 from dataclasses import dataclass, field
 
 from .errors import ConfigError
+from .facts import Facts
 
 # Progress within this of 1 counts as complete, so that melt_time / dt steps of full heat melt the
 # butter exactly despite floating-point summation.
@@ -97,50 +98,6 @@ class CookingParams:
                 f"switch_off_angle ({self.switch_off_angle}) must be below switch_on_angle "
                 f"({self.switch_on_angle}) for the hysteresis; e.g. off -0.15, on 0.15 rad"
             )
-
-
-@dataclass(frozen=True)
-class Facts:
-    """Booleans measured from the physics at the current physics step.
-
-    switch_past_on: the switch hinge angle is at or above `switch_on_angle`
-    switch_past_off: the switch hinge angle is at or below `switch_off_angle`
-    pot_on_burner: the pot rests on the burner
-    butter_in_pot: the butter rests inside the pot's walls (touching the bottom or not)
-    meatball_in_pot: the meatball rests inside the pot's walls
-    """
-
-    switch_past_on: bool = False
-    switch_past_off: bool = False
-    pot_on_burner: bool = False
-    butter_in_pot: bool = False
-    meatball_in_pot: bool = False
-
-    def __post_init__(self) -> None:
-        if self.switch_past_on and self.switch_past_off:
-            raise ConfigError(
-                "switch_past_on and switch_past_off are both True; the switch cannot be past both "
-                "angles: measure them with Facts.from_switch_angle or check the two angles"
-            )
-
-    @classmethod
-    def from_switch_angle(
-        cls,
-        switch_angle: float,
-        params: CookingParams,
-        *,
-        pot_on_burner: bool = False,
-        butter_in_pot: bool = False,
-        meatball_in_pot: bool = False,
-    ) -> Facts:
-        """Facts from the switch hinge angle [rad] and the contact booleans."""
-        return cls(
-            switch_past_on=bool(switch_angle >= params.switch_on_angle),
-            switch_past_off=bool(switch_angle <= params.switch_off_angle),
-            pot_on_burner=bool(pot_on_burner),
-            butter_in_pot=bool(butter_in_pot),
-            meatball_in_pot=bool(meatball_in_pot),
-        )
 
 
 @dataclass(frozen=True)
@@ -359,17 +316,19 @@ def transition(state: KitchenState, facts: Facts, dt: float, params: CookingPara
                 cook = _advance(cook, exposure, params.cook_time)
                 if cook >= 1.0:
                     status = MeatballStatus.COOKED
-    return _trusted_state(switch_on, heat, butter_melt, cook, status)
+    return unchecked_state(switch_on, heat, butter_melt, cook, status)
 
 
 _new, _set = object.__new__, object.__setattr__
 
 
-def _trusted_state(
+def unchecked_state(
     switch_on: bool, heat: float, butter_melt: float, meatball_cook: float, status: MeatballStatus
 ) -> KitchenState:
-    """A KitchenState built without re-validation: `transition` runs every physics step, and its rules
-    keep every invariant that `KitchenState.__post_init__` checks (tested against it)."""
+    """A KitchenState built without validation. `transition` runs every physics step, and its rules
+    keep every invariant that `KitchenState.__post_init__` checks (tested against it); counterfactual
+    interventions use it to reach states outside those invariants (a melt below 1 under a cooking
+    meatball), where the rules are defined too. Not for user input: build a `KitchenState`."""
     s = _new(KitchenState)
     _set(s, "switch_on", switch_on)
     _set(s, "heat", heat)

@@ -70,7 +70,7 @@ from typing import TYPE_CHECKING, Any
 import mujoco
 import numpy as np
 
-from .cooking import KitchenState, MeatballStatus, _trusted_state
+from .cooking import KitchenState, MeatballStatus, unchecked_state
 from .dependencies import ACTION, F, N
 from .errors import PhysicsError
 from .observation import FACTORS, SWITCH_RANGE, observe
@@ -438,7 +438,7 @@ def _angle(size: float) -> Callable[[CounterfactualLabeller], bool]:
 
 def _cooking(**changes: Any) -> Callable[[CounterfactualLabeller], bool]:
     def apply(lab: CounterfactualLabeller) -> bool:
-        st = lab.sim.state
+        st = lab.sim.cooking_state
         v: dict[str, Any] = {
             "switch_on": st.switch_on,
             "heat": st.heat,
@@ -449,14 +449,14 @@ def _cooking(**changes: Any) -> Callable[[CounterfactualLabeller], bool]:
         v.update(changes)
         # The rules' own unchecked constructor: an intervention may leave the states their history
         # reaches (melt below 1 under a cooking meatball), and the rules are defined there too.
-        new: KitchenState = _trusted_state(
+        new: KitchenState = unchecked_state(
             bool(v["switch_on"]),
             float(v["heat"]),
             float(v["butter_melt"]),
             float(v["meatball_cook"]),
             MeatballStatus(v["meatball_status"]),
         )
-        lab.sim.state = new
+        lab.sim.cooking_state = new
         return True
 
     return apply

@@ -131,7 +131,7 @@ class DependencyTracker:
         mat = d.xmat[self._pose_bodies]
         pos[:2] = d.site_xpos[ids.tcp_site]
         mat[:2] = d.site_xmat[ids.tcp_site]
-        st = self.sim.state
+        st = self.sim.cooking_state
         q = d.qpos
         scalars = np.array(
             [
@@ -149,7 +149,7 @@ class DependencyTracker:
         self._edges[:] = False
         self._moved_any[:] = False
         self._prev = self._poses()
-        self._prev_state = self.sim.state
+        self._prev_state = self.sim.cooking_state
         self._prev_time = float(self.sim.data.time)
 
     def observe(self) -> None:
@@ -176,7 +176,7 @@ class DependencyTracker:
         if moved[F["butter"]] and self.sim.butter_welded:
             self._edges[F["butter"], F["pot"]] = True
 
-        st, pst = self.sim.state, self._prev_state
+        st, pst = self.sim.cooking_state, self._prev_state
         if pst is not None and st is not pst:
             for fields, child, parents in self._rules:
                 for name in fields:

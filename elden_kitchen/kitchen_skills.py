@@ -280,7 +280,7 @@ class KitchenSkills:
         ids, c = self.sim.ids, self.sim.cooking
         lo, hi = self.sim.model.jnt_range[ids.switch_joint]
         margin = self.params.switch_margin
-        if self.sim.state.switch_on:
+        if self.sim.cooking_state.switch_on:
             return ids.press_off_site, max(c.switch_off_angle - margin, 0.9 * lo), -1
         return ids.press_on_site, min(c.switch_on_angle + margin, 0.9 * hi), 1
 
@@ -326,7 +326,7 @@ class KitchenSkills:
         d, ids, tip = self.sim.data, self.sim.ids, PANDA.fingertip_offset
         if target in ("butter", "meatball", "pot_handle", "switch") and held is not None:
             return self._precondition(name, f"the hand holds the {held}; DROP it first")
-        if target == "butter" and self.sim.state.butter_melted:
+        if target == "butter" and self.sim.cooking_state.butter_melted:
             return self._precondition(name, "the butter has melted")
         if target in ("butter", "meatball", "pot_handle"):
             obj = "pot" if target == "pot_handle" else target
@@ -407,7 +407,7 @@ class KitchenSkills:
         if held is not None:
             return self._precondition(name, f"the hand already holds the {held}")
         tool, _ = self.controller.tool_pose()
-        candidates = [o for o in self.objects if not (o == "butter" and self.sim.state.butter_melted)]
+        candidates = [o for o in self.objects if not (o == "butter" and self.sim.cooking_state.butter_melted)]
         poses = {o: self.grasp_pose(o) for o in candidates}
         nearest = min(candidates, key=lambda o: float(np.linalg.norm(poses[o].position - tool)))
         period = GRASP_PERIOD[nearest]

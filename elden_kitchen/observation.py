@@ -37,11 +37,11 @@ FACTORS = factor_names()
 
 # How each non-pose variable of an entity's factor is measured ("pos" and "quat" come from its body).
 READINGS: dict[tuple[str, str], Callable[[KitchenSim], float]] = {
-    ("butter", "melt"): lambda sim: sim.state.butter_melt,
-    ("meatball", "cook"): lambda sim: sim.state.meatball_cook,
-    ("meatball", "status"): lambda sim: float(sim.state.meatball_status),
-    ("stove", "on"): lambda sim: float(sim.state.stove_on),
-    ("stove", "heat"): lambda sim: sim.state.heat,
+    ("butter", "melt"): lambda sim: sim.cooking_state.butter_melt,
+    ("meatball", "cook"): lambda sim: sim.cooking_state.meatball_cook,
+    ("meatball", "status"): lambda sim: float(sim.cooking_state.meatball_status),
+    ("stove", "on"): lambda sim: float(sim.cooking_state.stove_on),
+    ("stove", "heat"): lambda sim: sim.cooking_state.heat,
     ("switch", "angle"): lambda sim: float(np.clip(sim.data.qpos[sim.ids.switch_qpos], *SWITCH_RANGE)),
 }
 

@@ -67,7 +67,7 @@ class ScriptedPolicy:
     # -- decisions ----------------------------------------------------------------------------
     def _decide(self) -> int:
         sim, ks = self.sim, self.skills
-        pred, state = sim.predicates, sim.state
+        pred, state = sim.predicates, sim.cooking_state
         held = ks.held()
         if pred.success or pred.failed or task_success(pred, self.task):
             return WAIT

@@ -1,23 +1,17 @@
-"""The physics side of the kitchen: one object that owns a simulation, its facts and its cooking state.
+"""The simulated kitchen: `KitchenSim` composes the physics, the cooking and the task.
 
 `KitchenSim` steps MuJoCo and, every `fact_substeps` physics steps (default 5: 20 ms) and at the end of
-every `step` call, measures the `Facts` from the contacts and geometry *of the state just reached* and
-advances the cooking state machine (`cooking.transition`) by the elapsed simulated time. Each physics step
-is run as `mj_step2` (integrate from the current state) then `mj_step1` (kinematics and collisions at the
-new state), which is bit for bit `mj_step`, so after `step()` the positions, contacts, facts, cooking state
-and predicates all describe the same instant: nothing is a step late. `step(n, ctrl=...)` ramps the
+every `step` call, measures the `Facts` (`physics.FactMeter`) from the contacts and geometry *of the
+state just reached* and advances the cooking state machine (`cooking.transition`) by the elapsed
+simulated time; the task's predicates (`task.evaluate`) follow. Each physics step is run as `mj_step2`
+(integrate from the current state) then `mj_step1` (kinematics and collisions at the new state), which
+is bit for bit `mj_step`, so after `step()` the positions, contacts, facts, cooking state and
+predicates all describe the same instant: nothing is a step late. `step(n, ctrl=...)` ramps the
 actuator commands linearly to `ctrl` over its n steps (how a controller sends one control step).
+While the cooking is at rest (`cooking.at_rest`, cold and off) and no waking fact holds
+(`cooking.WAKES`), the cooking is skipped and the facts measured once at the end of the call.
 
-Facts (all measured in the current `MjData`):
-
-- switch past its on / off angle: from the hinge angle (`Facts.from_switch_angle`);
-- pot on the burner: the pot's bottom touches the burner geom, the pot is upright (tilt at most
-  `POT_MAX_TILT`) and its centre is over the burner disc;
-- butter / meatball in the pot: the object's centre lies inside the pot's wall cylinder and within its
-  height band (floor top to rim), in the pot frame, touching the bottom or not; melted butter, welded to
-  the pot, is in it.
-
-When the butter has melted it stays where it melted: its geom becomes a thin puddle on the pot's floor
+The facts and the melted butter's puddle are `physics.py`'s (see there). When the butter has melted it stays where it melted: its geom becomes a thin puddle on the pot's floor
 under the butter's centre (model `geom_type/size/pos/quat/rbound/sameframe` of that geom), stops colliding
 (`geom_contype/conaffinity` 0), so it no longer blocks the meatball, and the inactive weld equality
 `butter_melted` (assets/kitchen/arena.xml) is switched on with the current relative pose, so it follows
@@ -31,8 +25,9 @@ from __future__ import annotations
 
 import copy
 import math
+import warnings
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -41,19 +36,14 @@ from .appearance import burner_emission, burner_rgba, butter_rgba, meatball_rgba
 from .cooking import WAKES, CookingParams, Facts, KitchenState, at_rest, idle, initial_state, transition
 from .errors import ConfigError, InvalidNameError, PhysicsError
 from .layout import Layout, LayoutParams, apply_layout, sample_layout
-from .scene import Scene, build_scene, resolve
+from .physics import POT_MAX_TILT as POT_MAX_TILT  # re-exported: the old import paths
+from .physics import FactMeter, Views, Weld, melt_into_puddle
+from .physics import PotGeometry as PotGeometry
+from .scene import Scene, build_scene
 from .task import Predicates, evaluate
 
-POT_MAX_TILT = 0.26
-"""Largest tilt of the pot's axis from the vertical at which it counts as resting on the burner [rad] (15 deg)."""
 SETTLE_TIME = 0.2
 """Simulated time the objects settle for at reset (they are placed 0.1 mm above the counter) [s]."""
-PUDDLE_RADIUS = 0.032
-"""Radius of the melted-butter puddle [m]."""
-PUDDLE_HALF_HEIGHT = 0.002
-"""Half thickness of the melted-butter puddle [m]."""
-WELD_NAME = "butter_melted"
-"""The inactive weld equality (butter -> pot) that holds the melted butter in the pot."""
 
 # Run-time model edits that a snapshot captures and `reset` undoes: the layout moves fixtures
 # (`body_pos`), the melt reshapes the butter geom and sets the weld's pose, the appearance recolours.
@@ -94,74 +84,6 @@ def _colour_key(state: KitchenState) -> tuple[int, int, int, int]:
     )
 
 
-def _facts_table() -> dict[int, Facts]:
-    """Every valid Facts by its 5-bit code, built once: measuring must not allocate per step."""
-    table = {}
-    for code in range(32):
-        bits = [bool(code >> i & 1) for i in range(5)]
-        if not (bits[0] and bits[1]):
-            table[code] = Facts(*bits)
-    return table
-
-
-_FACTS = _facts_table()
-
-
-def _in_pot(q: list[float], p: list[float], rot: list[float], r_in2: float, z_lo: float, z_hi: float) -> bool:
-    """Whether point `q` lies inside the pot (at `p`, row-major rotation `rot`): walls and height band."""
-    dx, dy, dz = q[0] - p[0], q[1] - p[1], q[2] - p[2]
-    x = rot[0] * dx + rot[3] * dy + rot[6] * dz  # rot.T @ (q - p): scalar maths beats NumPy at this size
-    y = rot[1] * dx + rot[4] * dy + rot[7] * dz
-    z = rot[2] * dx + rot[5] * dy + rot[8] * dz
-    return x * x + y * y < r_in2 and z_lo <= z <= z_hi
-
-
-@dataclass(frozen=True)
-class PotGeometry:
-    """The pot's inside and the burner, read once from the model; lengths in the pot frame [m].
-
-    inner_radius: radius of the cylinder inside the walls
-    floor_z: height of the top of the pot's bottom above the pot frame's origin
-    rim_z: height of the top of the walls above the pot frame's origin
-    burner_radius: radius of the burner disc
-    min_up: cosine of `POT_MAX_TILT`: the smallest z component of the pot's axis that counts as upright
-    """
-
-    inner_radius: float
-    floor_z: float
-    rim_z: float
-    burner_radius: float
-    min_up: float
-
-    @classmethod
-    def from_model(cls, model: mujoco.MjModel, scene: Scene) -> PotGeometry:
-        ids = scene.ids
-        data = mujoco.MjData(model)
-        mujoco.mj_forward(model, data)
-        p, rot = data.xpos[ids.pot_body], data.xmat[ids.pot_body].reshape(3, 3)
-
-        def local(g: int) -> tuple[np.ndarray, np.ndarray]:  # geom centre (3,), axes (3, 3) in the pot frame
-            return rot.T @ (data.geom_xpos[g] - p), rot.T @ data.geom_xmat[g].reshape(3, 3)
-
-        inner, rim = math.inf, -math.inf
-        for g in ids.pot_wall_geoms:
-            c, axes = local(g)
-            size = model.geom_size[g]
-            radial = np.array([c[0], c[1], 0.0]) / math.hypot(c[0], c[1])
-            # Box support function: the wall's half extent along the radial direction and along z.
-            inner = min(inner, math.hypot(c[0], c[1]) - float(np.abs(radial @ axes) @ size))
-            rim = max(rim, c[2] + float(np.abs(axes[2]) @ size))
-        c, _ = local(ids.pot_bottom_geom)
-        floor = c[2] + float(model.geom_size[ids.pot_bottom_geom][1])  # cylinder: (radius, half height)
-        return cls(
-            inner_radius=float(inner),
-            floor_z=float(floor),
-            rim_z=float(rim),
-            burner_radius=float(model.geom_size[ids.burner_geom][0]),
-            min_up=math.cos(POT_MAX_TILT),
-        )
-
-
 @dataclass(frozen=True, eq=False)
 class SimState:
     """A full snapshot of a `KitchenSim`, restored exactly by `KitchenSim.set_state`.
@@ -199,31 +121,6 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     return a
 
 
-def _quat_conj_mul(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
-    """q1^-1 * q2 (wxyz): the rotation of frame 2 in frame 1."""
-    inv, out = np.empty(4), np.empty(4)
-    mujoco.mju_negQuat(inv, q1)
-    mujoco.mju_mulQuat(out, inv, q2)
-    return out
-
-
-@dataclass
-class _Views:
-    """Persistent NumPy views into one MjData (they stay valid for its lifetime)."""
-
-    data: mujoco.MjData
-    qpos: np.ndarray = field(init=False)
-    xpos: np.ndarray = field(init=False)
-    xmat: np.ndarray = field(init=False)
-    site_xpos: np.ndarray = field(init=False)
-    eq_active: np.ndarray = field(init=False)
-
-    def __post_init__(self) -> None:
-        d = self.data
-        self.qpos, self.xpos, self.xmat = d.qpos, d.xpos, d.xmat
-        self.site_xpos, self.eq_active = d.site_xpos, d.eq_active
-
-
 class KitchenSim:
     """A simulation of the kitchen: MuJoCo physics, the measured facts and the cooking state.
 
@@ -238,7 +135,8 @@ class KitchenSim:
             seconds. A trajectory does not depend on how `step` calls chunk it as long as each call is a
             whole multiple of fact_substeps (every control step of the skills is); with 1, any chunking.
 
-    Attributes (current, after the last physics step): `state` (KitchenState), `facts` (Facts),
+    Attributes (current, after the last physics step): `cooking_state` (KitchenState; `state` is its
+    deprecated old name), `facts` (Facts),
     `predicates` (Predicates), `layout` (Layout); `scene`, `model`, `data`, `ids`, `cooking`,
     `geometry` (PotGeometry). Call `reset` before stepping.
 
@@ -275,52 +173,30 @@ class KitchenSim:
         self.geometry = PotGeometry.from_model(self.model, scene)
 
         m, ids = self.model, self.ids
-        self._weld = resolve(m, "equality", WELD_NAME)
-        self._weld_butter = int(m.eq_obj1id[self._weld])
-        self._weld_pot = int(m.eq_obj2id[self._weld])
-        if self._weld_butter != int(m.geom_bodyid[ids.butter_geom]):
-            raise ConfigError(
-                f"equality {WELD_NAME!r} must weld the butter geom's body (body1) to the pot (body2); "
-                "check assets/kitchen/arena.xml"
-            )
+        self.weld = Weld.from_model(m, ids)
+        """The melted butter's weld equality (`physics.Weld`)."""
         self._burner_mat = int(m.geom_matid[ids.burner_geom])
         self._pristine = {k: np.array(getattr(m, k), copy=True) for k in MODEL_FIELDS}
         self._dt = float(m.opt.timestep)
         self._settle_steps = round(SETTLE_TIME / self._dt)
         self._bind_views()
         self._fractions: dict[int, np.ndarray] = {}  # ramp fractions i / n, i = 1..n, by n
-        self._rng = np.random.default_rng()
+        self.layout_rng = np.random.default_rng()
+        """Draws the layout seed of a `reset()` without one (seeded by `reset(seed)`)."""
         self._pending = 0
         self._shown: tuple[int, ...] | None = None
         free = [e for e in ids.entities if e.qpos >= 0]
         self._bodies = {e.name: e.body for e in free}
         self._qadr = {e.name: e.qpos for e in free}
         self._dadr = {e.name: e.dof for e in free}
-        self._contact_pairs = ([ids.pot_bottom_geom, ids.burner_geom], [ids.burner_geom, ids.pot_bottom_geom])
-        bodies = (ids.pot_body, ids.butter_body, ids.meatball_body)
-        self._obj_slice = slice(min(bodies), max(bodies) + 1)
-        self._obj_rows = tuple(b - min(bodies) for b in bodies)
-        self._site_rows = (ids.pot_center_site, ids.burner_site)
-        g, c = self.geometry, self.cooking
-        self._consts = (
-            ids.switch_qpos,
-            ids.pot_body,
-            self._weld,
-            c.switch_on_angle,
-            c.switch_off_angle,
-            g.min_up,
-            g.burner_radius**2,
-            g.inner_radius**2,
-            g.floor_z,
-            g.rim_z,
-        )
+        self._meter = FactMeter(ids, self.geometry, self.weld, self.cooking)
 
         self.step_callbacks: list[Callable[[], None]] = []
         """Called at the end of every `step` call (e.g. once per control step): ground-truth tracking,
         recording. They must not change the simulation."""
-        self.state: KitchenState = initial_state()
+        self.cooking_state: KitchenState = initial_state()
         self.facts: Facts = Facts()
-        self.predicates: Predicates = evaluate(self.state, self.facts)
+        self.predicates: Predicates = evaluate(self.cooking_state, self.facts)
         self.layout: Layout | None = None
 
     # ------------------------------------------------------------------ copies
@@ -328,7 +204,7 @@ class KitchenSim:
 
     def _bind_views(self) -> None:
         """The persistent views into `data` (a copy of the sim needs its own, on its own data)."""
-        self._views = _Views(self.data)
+        self._views = Views(self.data)
         self._ctrl = self.data.ctrl  # a view, valid for the data's lifetime
         self._warnings = [self.data.warning[i] for i in _BAD_WARNINGS]  # live views
         # Cheap tests of the facts that wake a cooking state at rest (`cooking.WAKES`), without
@@ -363,9 +239,9 @@ class KitchenSim:
         """
         if layout is None:
             if seed is not None:
-                self._rng = np.random.default_rng(seed)
+                self.layout_rng = np.random.default_rng(seed)
             else:
-                seed = int(self._rng.integers(2**31))
+                seed = int(self.layout_rng.integers(2**31))
             layout = sample_layout(int(seed), self.layout_params, self.scene.entities)
         m, d = self.model, self.data
         for k, v in self._pristine.items():
@@ -378,7 +254,7 @@ class KitchenSim:
             mujoco.mj_step1(m, d)
         d.time = 0.0
         self.layout = layout
-        self.state = initial_state()
+        self.cooking_state = initial_state()
         self._pending = 0
         self._shown = None
         self.forward()
@@ -418,8 +294,8 @@ class KitchenSim:
                 ramp[-1] = target
                 self._run(n, ramp)
         self._check_warnings()
-        self._show(self.state)
-        self.predicates = evaluate(self.state, self.facts)
+        self._show(self.cooking_state)
+        self.predicates = evaluate(self.cooking_state, self.facts)
         for callback in self.step_callbacks:
             callback()
 
@@ -438,7 +314,7 @@ class KitchenSim:
             step1(m, d)  # kinematics, collisions and constraints at the new state
             pending += 1
             if pending >= k:
-                if at_rest(self.state) and not woken():
+                if at_rest(self.cooking_state) and not woken():
                     # At rest and nothing of `cooking.WAKES` holds: `_advance` would only measure the
                     # facts (the early part of every episode); they are measured once, at the end.
                     stale = True
@@ -469,38 +345,31 @@ class KitchenSim:
         """
         mujoco.mj_forward(self.model, self.data)
         self.facts = self.measure_facts()
-        self.state = transition(self.state, self.facts, 0.0, self.cooking)
-        self._show(self.state)
-        self.predicates = evaluate(self.state, self.facts)
+        self.cooking_state = transition(self.cooking_state, self.facts, 0.0, self.cooking)
+        self._show(self.cooking_state)
+        self.predicates = evaluate(self.cooking_state, self.facts)
 
     # ------------------------------------------------------------------ measurement
     def measure_facts(self, data: mujoco.MjData | None = None) -> Facts:
         """The facts at the current state of `data` (default this sim's), from its last kinematics and
         collision pass (kept current by `step`, `forward`, `reset`): no lag."""
-        v = self._views if data is None or data is self.data else _Views(data)
-        sw, pot, weld, on_angle, off_angle, min_up, burner_r2, r_in2, z_lo, z_hi = self._consts
-        angle = float(v.qpos[sw])
-        rows = v.xpos[self._obj_slice].tolist()  # a basic slice: cheaper than picking rows
-        p, b, mb = rows[self._obj_rows[0]], rows[self._obj_rows[1]], rows[self._obj_rows[2]]
-        rot = v.xmat[pot].tolist()  # row-major 3x3
-
-        on_burner = False
-        if rot[8] >= min_up:  # upright
-            c, s = v.site_xpos[self._site_rows[0]].tolist(), v.site_xpos[self._site_rows[1]].tolist()
-            if (c[0] - s[0]) ** 2 + (c[1] - s[1]) ** 2 <= burner_r2:
-                contacts = v.data.contact.geom.tolist()
-                pair, rev = self._contact_pairs
-                on_burner = pair in contacts or rev in contacts
-
-        butter = bool(v.eq_active[weld]) or _in_pot(b, p, rot, r_in2, z_lo, z_hi)
-        meatball = _in_pot(mb, p, rot, r_in2, z_lo, z_hi)
-        code = (angle >= on_angle) | (angle <= off_angle) << 1 | on_burner << 2 | butter << 3 | meatball << 4
-        return _FACTS[code]
+        v = self._views if data is None or data is self.data else Views(data)
+        return self._meter.measure(v)
 
     def object_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """World pose of a free object ("pot", "butter", "meatball"): position (3,) [m], quaternion wxyz (4,) (copies)."""
         b = self._body(name)
         return self.data.xpos[b].copy(), self.data.xquat[b].copy()
+
+    @property
+    def state(self) -> KitchenState:
+        """Deprecated name of `cooking_state` (it read like `get_state()`, the full snapshot)."""
+        warnings.warn(
+            "KitchenSim.state is now KitchenSim.cooking_state (get_state() is the full snapshot)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return self.cooking_state
 
     @property
     def time(self) -> float:
@@ -510,7 +379,7 @@ class KitchenSim:
     @property
     def butter_welded(self) -> bool:
         """The melted butter is a puddle welded to the pot."""
-        return bool(self.data.eq_active[self._weld])
+        return bool(self.data.eq_active[self.weld.id])
 
     # ------------------------------------------------------------------ setup helpers (tests, scripted setups)
     def set_object_pose(
@@ -544,7 +413,7 @@ class KitchenSim:
         return SimState(
             physics=_frozen(phys),
             model_fields={k: _frozen(getattr(m, k)) for k in MODEL_FIELDS},
-            cooking=self.state,
+            cooking=self.cooking_state,
             facts=self.facts,
             layout=self.layout,
         )
@@ -563,11 +432,11 @@ class KitchenSim:
         mujoco.mj_setState(m, d, snapshot.physics, _STATE_SPEC)
         mujoco.mj_forward(m, d)
         self.layout = snapshot.layout
-        self.state = snapshot.cooking
+        self.cooking_state = snapshot.cooking
         self.facts = snapshot.facts
         self._pending = 0
         self._shown = _colour_key(snapshot.cooking)  # the colours came with model_fields
-        self.predicates = evaluate(self.state, self.facts)
+        self.predicates = evaluate(self.cooking_state, self.facts)
 
     # ------------------------------------------------------------------ internals
     def _body(self, name: str) -> int:
@@ -580,49 +449,17 @@ class KitchenSim:
         self._pending = 0
         facts = self.measure_facts()
         self.facts = facts
-        st = self.state
+        st = self.cooking_state
         if idle(st, facts):  # `transition` would return the state unchanged (tested)
             return
         new = transition(st, facts, dt, self.cooking)
         if new.butter_melt >= 1.0 and st.butter_melt < 1.0:
-            self.state = new
-            self._melt_into_puddle()
+            self.cooking_state = new
+            melt_into_puddle(self.model, self.data, self.ids, self.geometry, self.weld)
             # Redo collisions and constraints at this state: without the butter's contacts, with the weld.
             mujoco.mj_step1(self.model, self.data)
             return
-        self.state = new
-
-    def _melt_into_puddle(self) -> None:
-        """Reshape the butter geom into a puddle on the pot floor, stop its collisions, weld it to the pot."""
-        m, d, g = self.model, self.data, self.geometry
-        geom, bb, pb = self.ids.butter_geom, self._weld_butter, self._weld_pot
-        p_b, q_b, r_b = d.xpos[bb].copy(), d.xquat[bb].copy(), d.xmat[bb].reshape(3, 3).copy()
-        pot = self.ids.pot_body
-        p_p, q_p, r_p = d.xpos[pot].copy(), d.xquat[pot].copy(), d.xmat[pot].reshape(3, 3).copy()
-
-        c = r_p.T @ (p_b - p_p)  # butter centre in the pot frame
-        r = math.hypot(c[0], c[1])
-        r_max = max(g.inner_radius - PUDDLE_RADIUS - 0.002, 0.0)
-        if r > r_max:
-            c[:2] *= r_max / r
-        c[2] = g.floor_z + PUDDLE_HALF_HEIGHT + 0.0005  # just above the floor: no z-fighting
-        centre = p_p + r_p @ c
-        m.geom_type[geom] = int(mujoco.mjtGeom.mjGEOM_ELLIPSOID)
-        m.geom_size[geom] = (PUDDLE_RADIUS, 0.85 * PUDDLE_RADIUS, PUDDLE_HALF_HEIGHT)
-        m.geom_rbound[geom] = PUDDLE_RADIUS
-        m.geom_pos[geom] = r_b.T @ (centre - p_b)
-        m.geom_quat[geom] = _quat_conj_mul(q_b, q_p)  # lies flat on the pot floor
-        # Kinematics would otherwise keep placing the geom at the body frame, ignoring the offset.
-        m.geom_sameframe[geom] = int(mujoco.mjtSameFrame.mjSAMEFRAME_NONE)
-        m.geom_contype[geom] = 0
-        m.geom_conaffinity[geom] = 0
-
-        # Weld data: anchor (3), pose of body2 (pot) in body1 (butter): position (3), quaternion (4).
-        pw, qw = d.xpos[pb], d.xquat[pb]
-        m.eq_data[self._weld, 0:3] = 0.0
-        m.eq_data[self._weld, 3:6] = r_b.T @ (pw - p_b)
-        m.eq_data[self._weld, 6:10] = _quat_conj_mul(q_b, qw)
-        d.eq_active[self._weld] = 1
+        self.cooking_state = new
 
     def _show(self, state: KitchenState) -> None:
         """Write the state's colours into the model, each part only when its colour changed visibly.

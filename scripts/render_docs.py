@@ -31,11 +31,11 @@ def hot_stove(sim: KitchenSim) -> None:
     sim.step(100)
     sim.data.qpos[ids.switch_qpos] = 0.3  # switch on
     sim.forward()
-    while not sim.state.butter_melted:
+    while not sim.cooking_state.butter_melted:
         sim.step(10)
     p = 0.015 * far + 0.035 * right
     sim.set_object_pose("meatball", (b[0] + p[0], b[1] + p[1], b[2] + g.floor_z + 0.021))
-    while not sim.state.meatball_cooked:
+    while not sim.cooking_state.meatball_cooked:
         sim.step(10)
     sim.step(250)
 

@@ -103,7 +103,9 @@ def test_a_rule_that_reads_more_than_declared_is_caught():
     inside = Facts(pot_on_burner=True, butter_in_pot=True)
     outside = Facts(pot_on_burner=True)
     assert "butter_in_pot" in rule.reads_facts
-    assert _written(transition(state, inside, dt, P), rule) != _written(transition(state, outside, dt, P), rule)
+    assert _written(transition(state, inside, dt, P), rule) != _written(
+        transition(state, outside, dt, P), rule
+    )
 
 
 @pytest.mark.parametrize("dt", (0.0, *DTS, 30.0))

@@ -120,7 +120,7 @@ def test_butter_in_the_pot_on_a_hot_burner_melts_by_the_heat_and_the_switch():
     pot_on_burner(sim)
     butter_in_pot(sim)
     set_switch(sim, 0.25)
-    sim.state = KitchenState(switch_on=True, heat=0.9)
+    sim.cooking_state = KitchenState(switch_on=True, heat=0.9)
     sim.forward()
     env._last_obs = env._observe(fresh=True)
     _, _, _, _, info = env.step(DROP)  # wait while it melts
@@ -145,7 +145,7 @@ def test_switch_pressed_turns_the_stove_on():
     env = _env()
     env.step(MOVE_TO_SWITCH)
     _, _, _, _, info = env.step(TOGGLE)
-    assert env.sim.state.stove_on
+    assert env.sim.cooking_state.stove_on
     edges = _edges(info["local_dependencies"])
     assert {"stove<-switch", "stove<-action", "switch<-action", "switch<-eef"} <= edges
     assert not {"stove<-butter", "stove<-meatball", "switch<-pot", "switch<-meatball"} & edges
@@ -222,4 +222,4 @@ def test_the_large_switch_shift_crosses_the_latch_band_even_from_the_hinge_limit
     assert iv.apply(lab)
     new, c = float(sim.data.qpos[sim.ids.switch_qpos]), sim.cooking
     assert new <= c.switch_off_angle if angle >= 0 else new >= c.switch_on_angle
-    assert sim.state == before.cooking  # the latch follows during the skill, not at the write
+    assert sim.cooking_state == before.cooking  # the latch follows during the skill, not at the write

@@ -162,7 +162,7 @@ def test_the_latch_picks_the_press_end_and_a_grasp_is_the_grippers():
     deps = move["local_dependencies"]
     assert deps[eef, sw] and deps[eef, st]
     deps = toggle["local_dependencies"]
-    assert env.sim.state.stove_on
+    assert env.sim.cooking_state.stove_on
     assert deps[sw, eef] and not deps[gr, sw]
     assert deps[sw, st] and deps[eef, st]
     env.step(MOVE_TO_BUTTER)

@@ -61,7 +61,7 @@ def test_policy_waits_for_the_melt_before_fetching_the_meatball():
     melted_at = []
 
     def watch(sim, k):
-        melted_at.append(sim.state.butter_melted)
+        melted_at.append(sim.cooking_state.butter_melted)
 
     names = _episode(sim, policy, 11, watch)
     assert sim.predicates.success

@@ -66,8 +66,8 @@ def test_poses_and_series_match_the_final_state(recorded):
         assert np.linalg.norm(pos[-1] - d.xpos[body]) < 1e-3, name
     melt = rrd.rows("metrics/melt", "Scalars:scalars").first()
     heat = rrd.rows("metrics/heat", "Scalars:scalars").first()
-    assert melt.ravel()[-1] == pytest.approx(base.sim.state.butter_melt, abs=1e-6)
-    assert heat.ravel()[-1] == pytest.approx(base.sim.state.heat, abs=1e-6)
+    assert melt.ravel()[-1] == pytest.approx(base.sim.cooking_state.butter_melt, abs=1e-6)
+    assert heat.ravel()[-1] == pytest.approx(base.sim.cooking_state.heat, abs=1e-6)
 
 
 def test_ground_truth_graph_per_skill_step(recorded):

@@ -109,7 +109,7 @@ def melt(sim):
     butter_in_pot(sim)
     sim.step(50)
     set_switch(sim, SWITCH_ON)
-    return step_until(sim, lambda: sim.state.butter_melted, 10.0)
+    return step_until(sim, lambda: sim.cooking_state.butter_melted, 10.0)
 
 
 def test_layout_fixture_is_valid():
@@ -125,13 +125,13 @@ def test_butter_melts_within_its_documented_time(sim):
     pot_on_burner(sim)
     butter_in_pot(sim)
     sim.step(50)
-    assert sim.facts.pot_on_burner and sim.facts.butter_in_pot and not sim.state.switch_on
+    assert sim.facts.pot_on_burner and sim.facts.butter_in_pot and not sim.cooking_state.switch_on
     set_switch(sim, SWITCH_ON)
     assert sim.predicates.stove_on
     t_on = sim.time
     sim.step(round(0.9 * documented / sim.model.opt.timestep))
-    assert not sim.state.butter_melted and 0.85 < sim.state.butter_melt < 0.9
-    step_until(sim, lambda: sim.state.butter_melted, 10.0)
+    assert not sim.cooking_state.butter_melted and 0.85 < sim.cooking_state.butter_melt < 0.9
+    step_until(sim, lambda: sim.cooking_state.butter_melted, 10.0)
     t_melt = sim.time - t_on
     assert t_melt == pytest.approx(documented, rel=0.10)
     assert t_melt == pytest.approx(documented, abs=2 * sim.model.opt.timestep)  # exact, in fact
@@ -141,12 +141,12 @@ def test_butter_melts_within_its_documented_time(sim):
 def test_meatball_added_after_the_melt_cooks(sim):
     melt(sim)
     meatball_in_pot(sim)
-    assert sim.facts.meatball_in_pot and sim.state.meatball_status == MeatballStatus.RAW
-    heat = sim.state.heat
+    assert sim.facts.meatball_in_pot and sim.cooking_state.meatball_status == MeatballStatus.RAW
+    heat = sim.cooking_state.heat
     documented = time_to_exposure(sim.cooking.cook_time, sim.cooking, heat0=heat)
-    t = step_until(sim, lambda: sim.state.meatball_cooked, 12.0)
+    t = step_until(sim, lambda: sim.cooking_state.meatball_cooked, 12.0)
     assert t == pytest.approx(documented, rel=0.10)
-    assert sim.state.meatball_status == MeatballStatus.COOKED
+    assert sim.cooking_state.meatball_status == MeatballStatus.COOKED
     assert not sim.predicates.failed
 
 
@@ -158,27 +158,27 @@ def test_meatball_in_the_heated_pot_before_the_melt_is_overcooked(sim):
     set_switch(sim, SWITCH_ON)
     # The pot counts as heated once the burner reaches min_heat, ln(1 / (1 - 0.25)) = 0.29 s after
     # switching on: the meatball is overcooked then.
-    t = step_until(sim, lambda: sim.state.meatball_overcooked, 1.0)
+    t = step_until(sim, lambda: sim.cooking_state.meatball_overcooked, 1.0)
     assert t == pytest.approx(math.log(1 / (1 - sim.cooking.min_heat)), abs=0.01)
-    assert sim.predicates.failed and not sim.state.butter_melted
+    assert sim.predicates.failed and not sim.cooking_state.butter_melted
     sim.step(round(7.0 / sim.model.opt.timestep))
-    assert sim.state.butter_melted and sim.state.meatball_overcooked  # never recovers
-    assert sim.state.meatball_cook == 0.0
+    assert sim.cooking_state.butter_melted and sim.cooking_state.meatball_overcooked  # never recovers
+    assert sim.cooking_state.meatball_cook == 0.0
 
 
 def test_switching_off_stops_cooking_and_then_succeeds(sim):
     melt(sim)
     meatball_in_pot(sim)
     sim.step(round(0.3 * sim.cooking.cook_time / sim.model.opt.timestep))
-    cook = sim.state.meatball_cook
+    cook = sim.cooking_state.meatball_cook
     assert 0.2 < cook < 0.5
     set_switch(sim, SWITCH_OFF)
     assert not sim.predicates.stove_on
     sim.step(round(3.0 / sim.model.opt.timestep))
-    assert sim.state.meatball_cook == cook  # not a bit more, although the burner still glows
-    assert sim.state.heat > 0.2
+    assert sim.cooking_state.meatball_cook == cook  # not a bit more, although the burner still glows
+    assert sim.cooking_state.heat > 0.2
     set_switch(sim, SWITCH_ON)
-    step_until(sim, lambda: sim.state.meatball_cooked, 10.0)
+    step_until(sim, lambda: sim.cooking_state.meatball_cooked, 10.0)
     assert not sim.predicates.success  # the stove is still on
     set_switch(sim, SWITCH_OFF)
     assert sim.predicates.success and normalized_stage(sim.predicates) == 1.0
@@ -341,7 +341,7 @@ def test_facts_are_never_a_step_late(sim, chunk):
         assert sim.measure_facts(fresh) == sim.facts
         angle = sim.data.qpos[sim.ids.switch_qpos]
         if angle >= sim.cooking.switch_on_angle:
-            assert sim.state.switch_on and sim.predicates.stove_on
+            assert sim.cooking_state.switch_on and sim.predicates.stove_on
             seen_switch = True
         seen_on |= sim.facts.pot_on_burner
     assert seen_on and seen_switch
@@ -355,10 +355,10 @@ def test_colours_follow_the_cooking_state(sim):
     np.testing.assert_allclose(m.geom_rgba[ids.butter_geom], butter_rgba(0.0))
     melt(sim)
     assert m.mat_emission[mat] > 0.8
-    np.testing.assert_allclose(m.geom_rgba[ids.burner_geom], burner_rgba(sim.state.heat), atol=3e-3)
+    np.testing.assert_allclose(m.geom_rgba[ids.burner_geom], burner_rgba(sim.cooking_state.heat), atol=3e-3)
     np.testing.assert_allclose(m.geom_rgba[ids.butter_geom], butter_rgba(1.0))
     meatball_in_pot(sim)
-    step_until(sim, lambda: sim.state.meatball_cooked, 10.0, chunk=25)
+    step_until(sim, lambda: sim.cooking_state.meatball_cooked, 10.0, chunk=25)
     np.testing.assert_allclose(m.geom_rgba[ids.meatball_geom], MEATBALL_COOKED)
 
 
@@ -414,7 +414,7 @@ def test_reset_restores_everything(scene):
     assert not sim.butter_welded
     assert m.geom_contype[ids.butter_geom] == 1 and m.geom_conaffinity[ids.butter_geom] == 1
     np.testing.assert_allclose(m.geom_rgba[ids.burner_geom], burner_rgba(0.0))
-    assert sim.state == initial_state() and sim.time == 0.0
+    assert sim.cooking_state == initial_state() and sim.time == 0.0
 
 
 def _run(sim, n, chunk=5):
@@ -422,7 +422,7 @@ def _run(sim, n, chunk=5):
     for _ in range(n // chunk):
         sim.step(chunk)
         qpos.append(sim.data.qpos.copy())
-        states.append(sim.state)
+        states.append(sim.cooking_state)
     return np.array(qpos), states
 
 
@@ -435,7 +435,7 @@ def test_get_state_set_state_round_trip_bit_for_bit(scene):
     set_switch(sim, SWITCH_ON)
     sim.step(round(2.4 / sim.model.opt.timestep))  # just before the melt (2.56 s after switching on)
     snap = sim.get_state()
-    assert not sim.state.butter_melted
+    assert not sim.cooking_state.butter_melted
     q1, s1 = _run(sim, 200)
     assert sim.butter_welded  # the continuation crosses the melt
     after1 = sim.get_state()

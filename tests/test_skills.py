@@ -120,7 +120,7 @@ def _run_layout(sim: KitchenSim, ks: KitchenSkills, seed: int, rec: Record) -> N
         elif action == DROP and rec.carried and rec.carried[-1][0] == seed and len(rec.carried[-1]) == 2:
             rec.carried[-1] += [sim.facts.butter_in_pot, sim.predicates.pot_on_stove]
         elif action == TOGGLE:
-            rec.toggles.append((seed, result.success, sim.state.switch_on))
+            rec.toggles.append((seed, result.success, sim.cooking_state.switch_on))
 
 
 @pytest.fixture(scope="module")
@@ -198,7 +198,7 @@ def test_toggle_away_from_the_switch_and_moves_with_a_full_hand_fail_with_reason
     sim, ks = kitchen
     r = ks.run(TOGGLE)
     assert not r.success and "precondition" in r.reason and "press point" in r.reason
-    assert not sim.state.switch_on
+    assert not sim.cooking_state.switch_on
     assert ks.run(MOVE_TO_BUTTER).success and ks.run(GRASP).success
     for skill in (MOVE_TO_MEATBALL, MOVE_TO_POT_HANDLE, MOVE_TO_SWITCH, TOGGLE):
         r = ks.run(skill)

@@ -256,7 +256,7 @@ def run(cfg: Config) -> int:
             deps = DependencyLogger(recorder, names, predictions=False)
 
         def on_control_step(rec) -> None:
-            st = base.sim.state
+            st = base.sim.cooking_state
             rec.log_scalars({"melt": st.butter_melt, "cook": st.meatball_cook, "heat": st.heat})
             rec.log_state("stove", "on" if st.stove_on else "off")
             rec.log_state(

@@ -159,7 +159,7 @@ class _KitchenBase(gym.Env):
             "np_random": self._np_random,
             "np_random_seed": self._np_random_seed,
             "sim": None if self.sim.layout is None else self.sim.get_state(),
-            "sim_rng": self.sim._rng,
+            "sim_rng": self.sim.layout_rng,
             "broken": self._broken,
             "last_obs": self._last_obs,
             "extra": self._extra_state(),
@@ -171,7 +171,7 @@ class _KitchenBase(gym.Env):
         self._np_random, self._np_random_seed = state["np_random"], state["np_random_seed"]
         if state["sim"] is not None:
             self.sim.set_state(state["sim"])
-        self.sim._rng = state["sim_rng"]
+        self.sim.layout_rng = state["sim_rng"]
         self._broken, self._last_obs = state["broken"], state["last_obs"]
         self._set_extra_state(state["extra"])
 
