@@ -155,6 +155,24 @@ class MoveTarget:
     held: str | None
 
 
+@dataclass(frozen=True)
+class SkillReport:
+    """What a kitchen skill did, for the ground truth (`KitchenSkills.perform`).
+
+    result: the generic skill's outcome
+    targets: the factors whose poses set the skill's motion: MOVE_TO's entity (MOVE_TO switch and
+        TOGGLE: the switch and the stove, whose latch picks the end to press), GRASP's object once held
+    carried: the objects whose motion that goal set too: what the hand held, else the rocker a TOGGLE
+        presses
+    held: what the hand holds after the skill (None: nothing)
+    """
+
+    result: SkillResult
+    targets: tuple[str, ...]
+    carried: tuple[str, ...]
+    held: str | None
+
+
 def _heading(v: np.ndarray) -> float:
     return float(np.arctan2(v[1], v[0]))
 
@@ -317,6 +335,23 @@ class KitchenSkills:
         self.last_result = result
         return result
 
+    def perform(self, index: int) -> SkillReport:
+        """Run skill `index` like `run`, and report what it read and carried (`SkillReport`)."""
+        held_before = self.held()
+        result = self.run(index)
+        held = self.held()
+        index = int(index)
+        targets: tuple[str, ...] = ()
+        if index in MOVE_TARGETS:
+            t = MOVE_TARGETS[index]
+            targets = ("switch", "stove") if t == "switch" else ("pot",) if t == "pot_handle" else (t,)
+        elif index == GRASP:
+            targets = (held,) if held else ()
+        elif index == TOGGLE:
+            targets = ("switch", "stove")
+        pressed = ("switch",) if index == TOGGLE else ()
+        return SkillReport(result, targets, (held_before,) if held_before else pressed, held)
+
     def _precondition(self, name: str, reason: str) -> SkillResult:
         self.controller.begin()
         return self.controller.fail(name, f"precondition: {reason}")
@@ -457,4 +492,5 @@ __all__ = [
     "KitchenSkillParams",
     "KitchenSkills",
     "MoveTarget",
+    "SkillReport",
 ]

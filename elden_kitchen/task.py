@@ -153,3 +153,16 @@ def task_success(pred: Predicates, task: str = "full") -> bool:
     if rung == len(TASKS):
         return pred.success
     return stage_level(pred) >= rung
+
+
+def reward_terms(pred: Predicates | None, task: str = "full") -> dict[str, float]:
+    """The reward's named terms (`info["reward_terms"]`); the reward is their sum (`reward`).
+
+    success: 1 when the rung's goal holds, else 0 (the seed's sparse reward). `pred` None: a step
+    that ended in a physics error, which earns nothing."""
+    return {"success": 1.0 if pred is not None and task_success(pred, task) else 0.0}
+
+
+def reward(terms: dict[str, float]) -> float:
+    """The reward: the sum of its named terms."""
+    return float(sum(terms.values()))

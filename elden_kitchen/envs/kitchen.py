@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -17,7 +18,7 @@ from ..layout import LayoutParams
 from ..observation import POS_RANGE, kitchen_factor_spec, observe
 from ..scene import COUNTER_TOP_Z
 from ..sim import KitchenSim
-from ..task import STAGES, Predicates, check_task, normalized_stage, task_success
+from ..task import STAGES, Predicates, check_task, normalized_stage, reward, reward_terms, task_success
 
 _RENDER_CAMERAS = ("overview", "front", "stove/stove_close")
 LABELS = ("rules", "counterfactual")
@@ -203,44 +204,69 @@ class _KitchenBase(gym.Env):
         self._broken = False
 
     def _info(
-        self, pred: Predicates, deps: np.ndarray, obs_before: np.ndarray, obs_after: np.ndarray
+        self,
+        pred: Predicates | None,
+        deps: np.ndarray,
+        flats: tuple[np.ndarray, np.ndarray] | None = None,
+        error: str | None = None,
     ) -> dict:
-        success = bool(task_success(pred, self.config.task))
-        info: dict[str, Any] = {
-            "stages": pred.stages(),
-            "normalized_stage": float(normalized_stage(pred)),
-            "success": success,
-            "failure": bool(pred.failed),
-            "reward_terms": {"success": 1.0 if success else 0.0},
-            "local_dependencies": deps,
-            "sim_time": float(self.sim.time),
-            "objects_off_counter": [],
-        }
-        if self.config.variable_level:
-            info["local_dependencies_variables"] = variable_level(
-                deps, self.factor_spec, obs_before, obs_after
-            )
+        """The one info builder of both envs (reset, step, physics error).
+
+        pred: the predicates now (None after a physics error: every stage False, failed, no reward);
+        deps: the factor-level dependency matrix; flats: the flat observations before and after, for
+        the variable-level matrix; error: the physics error's message (first key, `physics_error`)."""
+        info: dict[str, Any] = {} if error is None else {"physics_error": error}
+        task = self.config.task
+        info["stages"] = pred.stages() if pred is not None else {s: False for s in STAGES}
+        info["normalized_stage"] = float(normalized_stage(pred)) if pred is not None else 0.0
+        info["success"] = bool(pred is not None and task_success(pred, task))
+        info["failure"] = bool(pred.failed) if pred is not None else True
+        info["reward_terms"] = reward_terms(pred, task)
+        info["local_dependencies"] = deps
+        if pred is not None:
+            info["sim_time"] = float(self.sim.time)
+        info["objects_off_counter"] = []
+        if self.config.variable_level and flats is not None:
+            info["local_dependencies_variables"] = variable_level(deps, self.factor_spec, *flats)
         return info
+
+    def _no_dependencies(self) -> np.ndarray:
+        n = self.factor_spec.n_factors
+        return np.zeros((n, n + 1), dtype=bool)
 
     def _reset_info(self, obs: dict[str, np.ndarray]) -> dict:
         """The info of `reset`: no transition yet, so the dependency matrices are all False."""
-        n, flat = self.factor_spec.n_factors, self.factor_spec.flatten(obs)
-        return self._info(self.sim.predicates, np.zeros((n, n + 1), dtype=bool), flat, flat)
+        flat = self.factor_spec.flatten(obs)
+        return self._info(self.sim.predicates, self._no_dependencies(), (flat, flat))
 
     def _physics_error(self, err: PhysicsError, obs_before: dict[str, np.ndarray]) -> tuple:
         self._broken = True
-        n = self.factor_spec.n_factors
-        info = {
-            "physics_error": str(err),
-            "stages": {s: False for s in STAGES},
-            "normalized_stage": 0.0,
-            "success": False,
-            "failure": True,
-            "reward_terms": {"success": 0.0},
-            "local_dependencies": np.zeros((n, n + 1), dtype=bool),
-            "objects_off_counter": [],
-        }
-        return {k: v.copy() for k, v in obs_before.items()}, 0.0, True, False, info
+        info = self._info(None, self._no_dependencies(), error=str(err))
+        return {k: v.copy() for k, v in obs_before.items()}, reward(info["reward_terms"]), True, False, info
+
+    def _finish(
+        self,
+        obs_before: dict[str, np.ndarray],
+        labels: Callable[[], tuple[np.ndarray, dict[str, Any]]],
+        what: str,
+    ) -> tuple:
+        """The step's tail, shared by both envs: observe, label (`labels()`: the dependency matrix and
+        extra info entries), build the info, reward, check the objects, decide the episode's end."""
+        obs = self._observe()
+        if not all(np.isfinite(v).all() for v in obs.values()):
+            return self._physics_error(PhysicsError(f"non-finite state after {what}"), obs_before)
+        deps, extra = labels()
+        pred = self.sim.predicates
+        info = self._info(pred, deps, (self.factor_spec.flatten(obs_before), self.factor_spec.flatten(obs)))
+        info.update(extra)
+        r = reward(info["reward_terms"])
+        error = self._check_objects(obs_before, info)
+        if error is not None:
+            return error
+        lost = bool(info["objects_off_counter"])
+        terminated = bool(info["success"] or lost or (self.config.end_on_failure and pred.failed))
+        self._last_obs = obs
+        return obs, r, terminated, False, info
 
     def _objects_lost(self) -> tuple[list[str], list[str]]:
         """(off the counter, out of the room): the free objects below the counter top by more than
@@ -509,65 +535,37 @@ class KitchenEnv(_KitchenBase):
             )
         return i
 
-    def _targets(self, index: int, held_before: str | None, held_after: str | None) -> tuple[str, ...]:
-        from ..kitchen_skills import GRASP, MOVE_TARGETS, TOGGLE
-
-        if index in MOVE_TARGETS:
-            t = MOVE_TARGETS[index]
-            if t == "switch":  # the latch (the stove's `on`) decides which end of the rocker to aim at
-                return ("switch", "stove")
-            return ("pot",) if t == "pot_handle" else (t,)
-        if index == GRASP:
-            return (held_after,) if held_after else ()
-        if index == TOGGLE:
-            return ("switch", "stove")
-        return ()
-
     def step(self, action: Any):
         index = self._action(action)
         self._check_ready()
         assert self._last_obs is not None
         obs_before = self._last_obs
-        flat_before = self.factor_spec.flatten(obs_before)
-        held_before = self.skills.held()
         before = self.sim.get_state() if self._labeller is not None else None
         self._tracker.begin()
         try:
-            result = self.skills.run(index)
+            report = self.skills.perform(index)
         except PhysicsError as err:
             return self._physics_error(err, obs_before)
-        obs = self._observe()
-        if not all(np.isfinite(v).all() for v in obs.values()):
-            return self._physics_error(PhysicsError("non-finite state after the skill"), obs_before)
-        # what the goal moves besides the hand: what it carries, the rocker a toggle presses
-        pressed = ("switch",) if self.skill_names[index] == "toggle" else ()
-        deps = self._tracker.matrix(
-            self._targets(index, held_before, self.skills.held()),
-            carried=(held_before,) if held_before else pressed,
-        )
-        rules = deps
-        if self._labeller is not None and before is not None:
-            deps = self._labeller.label(before, index, obs_before).matrix
-        pred = self.sim.predicates
-        info = self._info(pred, deps, flat_before, self.factor_spec.flatten(obs))
-        if self._labeller is not None:
-            info["local_dependencies_rules"] = rules
-        info["skill"] = {
-            "name": self.skill_names[index],
-            "success": bool(result.success),
-            "reason": result.reason,
-            "sim_time": float(result.sim_time),
-            "control_steps": int(result.control_steps),
-        }
-        info["skill_result"] = f"{'ok' if result.success else 'failed'}: {result.reason}"
-        reward = float(sum(info["reward_terms"].values()))
-        error = self._check_objects(obs_before, info)
-        if error is not None:
-            return error
-        lost = bool(info["objects_off_counter"])
-        terminated = bool(info["success"] or lost or (self.config.end_on_failure and pred.failed))
-        self._last_obs = obs
-        return obs, reward, terminated, False, info
+
+        def labels() -> tuple[np.ndarray, dict[str, Any]]:
+            # The skill reports what its goal read (targets) and moved besides the hand (carried).
+            deps = rules = self._tracker.matrix(report.targets, carried=report.carried)
+            extra: dict[str, Any] = {}
+            if self._labeller is not None and before is not None:
+                deps = self._labeller.label(before, index, obs_before).matrix
+                extra["local_dependencies_rules"] = rules
+            result = report.result
+            extra["skill"] = {
+                "name": self.skill_names[index],
+                "success": bool(result.success),
+                "reason": result.reason,
+                "sim_time": float(result.sim_time),
+                "control_steps": int(result.control_steps),
+            }
+            extra["skill_result"] = f"{'ok' if result.success else 'failed'}: {result.reason}"
+            return deps, extra
+
+        return self._finish(obs_before, labels, "the skill")
 
 
 class KitchenLowLevelEnv(_KitchenBase):
@@ -666,7 +664,6 @@ class KitchenLowLevelEnv(_KitchenBase):
         assert self._last_obs is not None
         a = np.clip(a, -1.0, 1.0)
         obs_before = self._last_obs
-        flat_before = self.factor_spec.flatten(obs_before)
         c = self.skills.controller
         self._tracker.begin()
         lo, hi = c.arm.gripper_range
@@ -678,17 +675,4 @@ class KitchenLowLevelEnv(_KitchenBase):
             c.track(self._target, self._yaw, lo + (a[3] + 1.0) / 2.0 * (hi - lo))
         except PhysicsError as err:
             return self._physics_error(err, obs_before)
-        obs = self._observe()
-        if not all(np.isfinite(v).all() for v in obs.values()):
-            return self._physics_error(PhysicsError("non-finite state after the step"), obs_before)
-        deps = self._tracker.matrix()
-        pred = self.sim.predicates
-        info = self._info(pred, deps, flat_before, self.factor_spec.flatten(obs))
-        reward = float(sum(info["reward_terms"].values()))
-        error = self._check_objects(obs_before, info)
-        if error is not None:
-            return error
-        lost = bool(info["objects_off_counter"])
-        terminated = bool(info["success"] or lost or (self.config.end_on_failure and pred.failed))
-        self._last_obs = obs
-        return obs, reward, terminated, False, info
+        return self._finish(obs_before, lambda: (self._tracker.matrix(), {}), "the step")
