@@ -20,8 +20,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco
 import numpy as np
 
-from elden_kitchen.recording import RecorderConfig, SceneRecorder, open_recording, rerun_module
 from elden_kitchen.scene import build_scene
+from elden_kitchen.viz.recording import RecorderConfig, SceneRecorder, open_recording, rerun_module
 
 
 def run(model, path: Path, args, mode: str, cameras: tuple[str, ...] = ()) -> tuple[float, float, int]:

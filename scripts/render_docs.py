@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 
 import elden_kitchen  # noqa: F401  (headless GL before mujoco)
-from elden_kitchen.render import FrameRenderer, write_png
 from elden_kitchen.sim import KitchenSim
+from elden_kitchen.viz.render import FrameRenderer, write_png
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 

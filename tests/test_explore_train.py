@@ -92,7 +92,7 @@ def test_graph_rrd_logs_metrics_and_graphs_over_training_and_resume_keeps_the_fi
     import numpy as np
 
     from elden_kitchen.envs.gridworlds.thawing import ThawingEnv
-    from elden_kitchen.rrd import Rrd
+    from elden_kitchen.viz.rrd import Rrd
 
     out = tmp_path / "run"
     assert train(out, "--graph-rrd") == 0

@@ -8,8 +8,8 @@ pytest.importorskip("rerun")
 
 import elden_kitchen  # noqa: F401
 from elden_kitchen.cli import main
-from elden_kitchen.recording import RecorderConfig, SceneRecorder, open_recording
-from elden_kitchen.rrd import Rrd
+from elden_kitchen.viz.recording import RecorderConfig, SceneRecorder, open_recording
+from elden_kitchen.viz.rrd import Rrd
 
 SKILLS = 12
 
@@ -81,7 +81,7 @@ def test_predicted_graphs_equal_the_models_thresholded_scores(tmp_path):
     from elden_kitchen.agent.config import DynamicsConfig
     from elden_kitchen.agent.graph import dependency_scores
     from elden_kitchen.agent.model import EnsembleDynamics
-    from elden_kitchen.dependency_views import edges_of
+    from elden_kitchen.viz.dependency_views import edges_of
 
     env = gym.make("elden_kitchen/Kitchen-v0")
     base = env.unwrapped
@@ -270,7 +270,7 @@ def test_a_failed_record_leaves_an_existing_file_byte_identical(tmp_path, monkey
     out.write_bytes(b"a precious recording" * 1000)
     before = out.read_bytes()
     if what == "crash mid-run":
-        import elden_kitchen.recording as recording
+        import elden_kitchen.viz.recording as recording
 
         def crash(*args, **kwargs):
             raise RuntimeError("simulated crash")
@@ -297,7 +297,7 @@ def test_a_successful_record_replaces_the_old_file(tmp_path):
 def test_an_interrupted_record_keeps_the_old_file_and_says_where_the_finished_episodes_are(
     tmp_path, monkeypatch, capsys
 ):
-    import elden_kitchen.recording as recording
+    import elden_kitchen.viz.recording as recording
 
     out = tmp_path / "good.rrd"
     out.write_bytes(b"old recording")

@@ -18,7 +18,7 @@ from elden_kitchen.agent.explore.policy import load_policy
 from elden_kitchen.agent.explore.policy_obs import PolicyExtras, PolicyFeatures, extras_of
 from elden_kitchen.agent.explore.train import train
 from elden_kitchen.cli import main
-from elden_kitchen.rrd import Rrd
+from elden_kitchen.viz.rrd import Rrd
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 

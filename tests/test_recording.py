@@ -17,22 +17,22 @@ import pytest
 pytest.importorskip("rerun")
 
 from elden_kitchen import cli
-from elden_kitchen.dependency_views import (
+from elden_kitchen.errors import ConfigError, InvalidNameError, MissingDependencyError
+from elden_kitchen.viz.dependency_views import (
     DependencyLogger,
     TrainingGraphLogger,
     confidence_colors,
     edges_of,
     training_blueprint,
 )
-from elden_kitchen.errors import ConfigError, InvalidNameError, MissingDependencyError
-from elden_kitchen.recording import (
+from elden_kitchen.viz.recording import (
     RecorderConfig,
     SceneRecorder,
     default_blueprint,
     open_recording,
     record_episodes,
 )
-from elden_kitchen.rrd import Rrd, format_summary, summarize_rrd
+from elden_kitchen.viz.rrd import Rrd, format_summary, summarize_rrd
 
 # Every geom type, a material colour, a name with '/', an unnamed geom, a mocap body, and geoms
 # that must not be drawn (collision group 3, alpha 0).
@@ -396,7 +396,7 @@ import os, signal, sys
 import mujoco
 sys.path.insert(0, {tests!r})
 from test_recording import make_model
-from elden_kitchen.recording import SceneRecorder, open_recording
+from elden_kitchen.viz.recording import SceneRecorder, open_recording
 model = make_model(); data = mujoco.MjData(model)
 stream = open_recording({path!r})
 rec = SceneRecorder(model, stream)

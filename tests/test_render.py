@@ -6,8 +6,8 @@ import pytest
 from elden_kitchen.cli import main
 from elden_kitchen.errors import ConfigError, InvalidNameError
 from elden_kitchen.layout import apply_layout, sample_layout
-from elden_kitchen.render import FrameRenderer
 from elden_kitchen.scene import build_scene
+from elden_kitchen.viz.render import FrameRenderer
 
 
 @pytest.fixture(scope="module")

@@ -26,34 +26,6 @@ from .checks import check_output_file, check_seed
 
 ENV_ID = "elden_kitchen/Kitchen-v0"
 
-# Series colours, RGBA in [0, 1]: far apart in hue from each other and from recording.py's reward
-# (white) and normalized stage (blue).
-SERIES = {
-    "heat": (1.0, 0.35, 0.1, 1.0),  # orange-red
-    "melt": (1.0, 0.85, 0.25, 1.0),  # butter yellow
-    "cook": (0.8, 0.45, 1.0, 1.0),  # violet
-}
-# Objects named in the 3D view (their bodies carry the geoms), with label offsets [m] above them.
-LABELS = {
-    "butter": ("butter/butter", 0.04),
-    "meatball": ("meatball/meatball", 0.045),
-    "pot": ("pot/pot", 0.12),
-    "stove": ("stove/stove", 0.07),
-    "switch": ("switch/switch", 0.07),
-}
-
-_STATES = {
-    "stove": (("off", "on"), ((0.35, 0.35, 0.35, 1.0), (1.0, 0.35, 0.0, 1.0))),
-    "butter": (
-        ("solid", "melting", "melted"),
-        ((0.98, 0.9, 0.45, 1.0), (0.95, 0.75, 0.3, 1.0), (0.85, 0.6, 0.1, 1.0)),
-    ),
-    "meatball": (
-        ("raw", "cooked", "overcooked"),
-        ((0.85, 0.45, 0.45, 1.0), (0.5, 0.3, 0.15, 1.0), (0.1, 0.1, 0.1, 1.0)),
-    ),
-}
-
 
 @dataclass(frozen=True)
 class Config:
@@ -209,8 +181,15 @@ def viewpoint(base: Any) -> tuple[Any, Any]:
 def run(cfg: Config) -> int:
     import gymnasium as gym
 
-    from ..dependency_views import DependencyLogger
-    from ..recording import RecorderConfig, SceneRecorder, default_blueprint, open_recording, record_episodes
+    from ..viz.dependency_views import DependencyLogger
+    from ..viz.kitchen import declare_kitchen, log_kitchen
+    from ..viz.recording import (
+        RecorderConfig,
+        SceneRecorder,
+        default_blueprint,
+        open_recording,
+        record_episodes,
+    )
 
     out = check_output(cfg.out)
     env = gym.make(ENV_ID, max_episode_steps=cfg.max_skills)
@@ -243,12 +222,7 @@ def run(cfg: Config) -> int:
             ),
         )
         recorder = SceneRecorder(base.model, stream, RecorderConfig(cameras=cameras))
-        for name, (values, colors) in _STATES.items():
-            recorder.declare_state(name, values, colors)
-        for name, color in SERIES.items():
-            recorder.declare_series(name, color)
-        for text, (body, height) in LABELS.items():
-            recorder.label_body(body, text, (0.0, 0.0, height))
+        declare_kitchen(recorder)
         names = base.factor_spec.names
         if scorer is not None:
             deps = DependencyLogger(recorder, names, threshold=scorer[1])
@@ -256,13 +230,7 @@ def run(cfg: Config) -> int:
             deps = DependencyLogger(recorder, names, predictions=False)
 
         def on_control_step(rec) -> None:
-            st = base.sim.cooking_state
-            rec.log_scalars({"melt": st.butter_melt, "cook": st.meatball_cook, "heat": st.heat})
-            rec.log_state("stove", "on" if st.stove_on else "off")
-            rec.log_state(
-                "butter", "melted" if st.butter_melted else ("melting" if st.butter_melt > 0 else "solid")
-            )
-            rec.log_state("meatball", ("raw", "cooked", "overcooked")[int(st.meatball_status)])
+            log_kitchen(rec, base.sim.cooking_state)
 
         skill_text = _SkillText(base)
         try:

@@ -32,13 +32,13 @@ class Config:
 def run(cfg: Config) -> int:
     import mujoco
 
-    from ..render import check_gl_backend
+    from ..viz.render import check_gl_backend
 
     check_gl_backend()  # before the scene is built: a bad backend costs nothing
 
     from ..layout import apply_layout, sample_layout
-    from ..render import FrameRenderer, write_png
     from ..scene import build_scene
+    from ..viz.render import FrameRenderer, write_png
 
     scene = build_scene()
     m, d = scene.model, scene.make_data()

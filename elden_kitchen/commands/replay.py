@@ -10,8 +10,8 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from ..errors import ConfigError
-from ..recording import rerun_module
-from ..rrd import Rrd, format_summary
+from ..viz.recording import rerun_module
+from ..viz.rrd import Rrd, format_summary
 
 
 @dataclass(frozen=True)

@@ -152,7 +152,7 @@ def run(config: Config) -> int:
     recorder = None
     if config.graph_rrd:
         require("rerun", "viz", "elden-kitchen train --graph-rrd")
-        from ..dependency_views import TrainingRecorder
+        from ..viz.dependency_views import TrainingRecorder
 
         path = graph_rrd_path(tc)
         path.parent.mkdir(parents=True, exist_ok=True)

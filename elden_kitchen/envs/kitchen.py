@@ -305,7 +305,7 @@ class _KitchenBase(gym.Env):
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
             return None
-        from ..render import FrameRenderer
+        from ..viz.render import FrameRenderer
 
         if self._renderer is None:
             h, w = self.config.render_size
