@@ -1,8 +1,6 @@
 """The seed's grid worlds: rules (and what must not happen), exact local dependencies, scripted
 policies, env checkers, determinism, errors."""
 
-import warnings
-
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -313,17 +311,6 @@ def test_scripted_policy_solves_100_of_100_seeds(env_id):
                 break
         solved += bool(terminated and reward == 1.0 and info["success"] and stages == 1.0)
     assert solved == 100
-
-
-@pytest.mark.parametrize("env_id", IDS)
-def test_env_checkers_pass_without_warnings(env_id):
-    from gymnasium.utils.env_checker import check_env
-    from stable_baselines3.common.env_checker import check_env as sb3_check_env
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        check_env(gym.make(env_id, render_mode="rgb_array").unwrapped)
-        sb3_check_env(gym.make(env_id).unwrapped)
 
 
 @pytest.mark.parametrize("env_id", IDS)

@@ -1,7 +1,7 @@
-"""Kitchen-v0 and KitchenLowLevel-v0: spec conformance, determinism, vectorization, errors, physics errors."""
+"""Kitchen-v0 and KitchenLowLevel-v0: observations, info, vectorization, errors, physics errors (the
+checks every env shares are tests/test_env_battery.py's)."""
 
 import itertools
-import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -12,70 +12,9 @@ from elden_kitchen.errors import ConfigError, InvalidActionError
 
 KITCHEN = "elden_kitchen/Kitchen-v0"
 LOW = "elden_kitchen/KitchenLowLevel-v0"
-# Warnings the checkers may raise that are by design (none so far); anything else fails the test.
-ALLOWED_WARNINGS: tuple[str, ...] = ()
 
 
-def _assert_no_unexpected(caught):
-    bad = [str(w.message) for w in caught if not any(a in str(w.message) for a in ALLOWED_WARNINGS)]
-    assert bad == []
-
-
-@pytest.mark.parametrize("env_id", [KITCHEN, LOW])
-def test_gymnasium_and_sb3_checkers_pass_without_warnings(env_id):
-    from gymnasium.utils.env_checker import check_env
-    from stable_baselines3.common.env_checker import check_env as sb3_check_env
-
-    env = gym.make(env_id)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        check_env(env.unwrapped, skip_render_check=True)
-        sb3_check_env(env.unwrapped, warn=True)
-    _assert_no_unexpected(caught)
-    env.close()
-
-
-def _rollout(env_id, seed, n, action_seed=0):
-    env = gym.make(env_id)
-    env.action_space.seed(action_seed)
-    obs, info = env.reset(seed=seed)
-    out = [(obs, 0.0, info)]
-    for _ in range(n):
-        obs, r, term, trunc, info = env.step(env.action_space.sample())
-        out.append((obs, r, info))
-        if term or trunc:
-            obs, info = env.reset()
-            out.append((obs, 0.0, info))
-    env.close()
-    return out
-
-
-def _same(a, b) -> bool:
-    if isinstance(a, dict):
-        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
-    if isinstance(a, np.ndarray):
-        return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
-    return a == b
-
-
-def test_same_seed_same_trajectory_bit_for_bit():
-    a, b = _rollout(KITCHEN, 3, 50), _rollout(KITCHEN, 3, 50)
-    assert len(a) == len(b)
-    for (oa, ra, ia), (ob, rb, ib) in zip(a, b):
-        assert _same(oa, ob) and ra == rb and _same(ia, ib)
-
-
-def test_reset_seed_restores_state_and_seeds_differ():
-    env = gym.make(KITCHEN)
-    o1, _ = env.reset(seed=11)
-    env.step(0)
-    o2, _ = env.reset(seed=11)
-    o3, _ = env.reset(seed=12)
-    assert _same(o1, o2)
-    assert not _same(o1, o3)
-
-
-def test_observations_in_space_finite_and_not_shared():
+def test_quaternions_stay_continuous_and_observations_share_no_memory_with_the_sim():
     env = gym.make(KITCHEN)
     env.action_space.seed(1)
     obs, _ = env.reset(seed=1)
