@@ -169,18 +169,13 @@ class CounterfactualLabeller:
         self._arm_act = np.asarray(ids.arm_actuators, dtype=int)
         self._jnt_lo = m.jnt_range[list(ids.arm_joints), 0]
         self._jnt_hi = m.jnt_range[list(ids.arm_joints), 1]
-        self._bodies = {"butter": ids.butter_body, "meatball": ids.meatball_body, "pot": ids.pot_body}
-        self._qadr = {"butter": ids.butter_qpos, "meatball": ids.meatball_qpos, "pot": ids.pot_qpos}
-        self._fixtures = {"stove": ids.stove_body, "switch": ids.switch_body}
-        # Geoms each factor's intervention moves (fixtures: their whole subtree).
+        self._qadr = {e.name: e.qpos for e in ids.entities if e.qpos >= 0}  # free objects
+        self._fixtures = {e.name: e.body for e in ids.entities if e.qpos < 0}
+        # Geoms each factor's intervention moves (an entity's: its body's subtree).
         self._geoms: dict[str, np.ndarray] = {
             "eef": np.asarray(ids.arm_geoms, dtype=int),
             "gripper": np.asarray([g for g in ids.arm_geoms if int(m.geom_bodyid[g]) in ids.finger_bodies]),
-            "butter": np.asarray([ids.butter_geom]),
-            "meatball": np.asarray([ids.meatball_geom]),
-            "pot": np.asarray(ids.pot_geoms, dtype=int),
-            "stove": np.asarray(ids.stove_geoms, dtype=int),
-            "switch": np.asarray(ids.switch_geoms, dtype=int),
+            **{e.name: np.asarray(e.geoms, dtype=int) for e in ids.entities},
         }
         self._held: str | None = None
         self._moved = np.zeros(m.ngeom, dtype=bool)
