@@ -43,6 +43,15 @@ def touching_other(pairs: np.ndarray, a: GeomSet, exclude: GeomSet) -> bool:
     return bool(((a.mask[g1] & other2) | (a.mask[g2] & other1)).any())
 
 
+def others_touched(pairs: np.ndarray, a: GeomSet, exclude: GeomSet) -> list[int]:
+    """The geoms outside `a` and `exclude` that a geom of `a` touches (sorted ids)."""
+    g1, g2 = pairs[:, 0], pairs[:, 1]
+    other1 = ~a.mask[g1] & ~exclude.mask[g1]
+    other2 = ~a.mask[g2] & ~exclude.mask[g2]
+    hits = np.concatenate([g2[a.mask[g1] & other2], g1[a.mask[g2] & other1]])
+    return sorted({int(g) for g in hits})
+
+
 def pads_touching(pairs: np.ndarray, pads: tuple[GeomSet, GeomSet], obj: GeomSet) -> tuple[bool, bool]:
     """(left pad touches `obj`, right pad touches `obj`)."""
     return touching(pairs, pads[0], obj), touching(pairs, pads[1], obj)

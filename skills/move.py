@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .contact import lowest_point, pads_touching
+import mujoco
+
+from .contact import lowest_point, others_touched, pads_touching
 from .controller import ArmController
 from .ik import rotation_z_down
 from .path import Path, make_leg
@@ -19,6 +21,12 @@ class MoveTo:
     `travel_clearance` above the surface, traverses at that height while turning to the target
     heading, and lowers straight down onto the target. An empty hand opens on the way; a holding hand
     stays closed, and the move fails if the object leaves the pads.
+
+    A held object that touches anything but the hand and what rides on it while it is lowered (say a
+    meatball lying on the burner the butter is brought to) stops the arm, which then lifts it `reflex_backoff` back up: the
+    move ends "blocked: the butter touched meatball/ball", like a real arm's collision reflex, instead
+    of driving the object on into what is below it (a position-controlled arm presses the soft
+    contacts ~1 cm deep, and releasing that squeeze later threw the other object off the counter).
     """
 
     name = "move_to"
@@ -97,18 +105,45 @@ class MoveTo:
         path = Path(tuple(legs))
         gripper = ctl.gripper_ramp(closed=False, opening=opening) if held is None else None
 
+        # The lowering leg, the last one when there are two, starts at the first one's end.
+        # What it touches as the lowering begins travels with it (the butter in a carried pot).
+        lowering_from = legs[0].duration if len(legs) > 1 else 0.0
+        steps = 0
+        riding: set[int] | None = None
+
         def still_holding(c: ArmController) -> str | None:
-            left, right = pads_touching(c.contacts(), c.pads, held.geoms)  # type: ignore[union-attr]
-            return None if (left or right) else f"dropped the {held.name or 'object'} on the way"  # type: ignore[union-attr]
+            nonlocal steps, riding
+            steps += 1
+            obj = held.name or "object"  # type: ignore[union-attr]
+            pairs = c.contacts()
+            left, right = pads_touching(pairs, c.pads, held.geoms)  # type: ignore[union-attr]
+            if not (left or right):
+                return f"dropped the {obj} on the way"
+            if steps * c.dt >= lowering_from:
+                touched = others_touched(pairs, held.geoms, c.hand_geoms)  # type: ignore[union-attr]
+                if riding is None:
+                    riding = set(touched)
+                hit = [g for g in touched if g not in riding]
+                if hit:
+                    what = mujoco.mj_id2name(c.model, mujoco.mjtObj.mjOBJ_GEOM, hit[0]) or f"geom {hit[0]}"
+                    return f"blocked: the {obj} touched {what}"
+            return None
 
         monitor = still_holding if held is not None else None
         reason = ctl.follow(path, gripper, monitor, timeout=p.move_timeout)
-        if reason == "reached" and held is not None:
+        if reason.startswith("blocked: the"):
+            # The reflex: relieve what the object presses on before anything else happens.
+            pos = ctl.tool_pose()[0]
+            yaw = ctl.tool_yaw()
+            up = make_leg([pos, pos + [0.0, 0.0, p.reflex_backoff]], [yaw, yaw], p.slow_speed, p.yaw_speed)
+            ctl.follow(Path((up,)), None, None, timeout=p.move_timeout, converge=False)
+        elif reason == "reached" and held is not None:
             # What the hand holds sits a little differently after the trip: aim it once more.
             error = target.position - ctl.data.xpos[held.body]
             if np.linalg.norm(error) > p.position_tolerance:
                 pos = ctl.tool_pose()[0]
                 yaw = ctl.tool_yaw()
                 fix = make_leg([pos, pos + error], [yaw, yaw], p.slow_speed, p.yaw_speed, accel=accel)
+                steps, lowering_from, riding = 0, 0.0, None
                 reason = ctl.follow(Path((fix,)), None, monitor, timeout=p.move_timeout)
         return ctl.result(name, reason == "reached", reason)

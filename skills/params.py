@@ -45,6 +45,8 @@ class SkillParams:
     grasp_lift_ratio: fraction of the hand's lift the object must follow for a grasp to succeed
     release_clearance: height above the surface below at which DROP releases a lowered object [m]
     retreat_height: height DROP and TOGGLE retreat upward at the end [m]
+    reflex_backoff: how far MOVE_TO lifts a held object back up after it touched something on the
+        way down (the collision reflex), so that nothing stays squeezed under it [m]
     toggle_radius: horizontal distance of the tool to the press point within which TOGGLE applies [m]
     move_timeout, grasp_timeout, drop_timeout, toggle_timeout: simulated-time limits [s]
     ik: the IK problem's weights and limits
@@ -75,6 +77,7 @@ class SkillParams:
     grasp_lift_ratio: float = 0.7
     release_clearance: float = 0.005
     retreat_height: float = 0.06
+    reflex_backoff: float = 0.01
     toggle_radius: float = 0.03
     move_timeout: float = 8.0
     grasp_timeout: float = 4.0

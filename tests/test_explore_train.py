@@ -275,3 +275,47 @@ def test_update_every_makes_k_times_fewer_dynamics_updates(tmp_path):
         assert train(out, "--update-every", str(k), "--graph-score", "probe:1:top2") == 0
         counts[k] = read_csv(out / "progress.csv")[-1]["dyn_updates"]
     assert counts == {1: 4 + 49, 4: 4 + 12}
+
+
+def _buffers_after(tmp_path, name: str, **kw):
+    """One tiny ELDEN Run (model frozen within a rollout, fixed threshold, no centring), 3 rollouts;
+    the last rollout buffer's rewards, returns and advantages, and the CSV rows."""
+    import numpy as np
+    import torch
+
+    from elden_kitchen.agent.explore.config import TrainConfig
+    from elden_kitchen.agent.explore.train import Run
+
+    torch.set_num_threads(1)
+    config = TrainConfig(
+        env="elden_kitchen/Thawing-v0", method="elden", seed=0, steps=96, out=str(tmp_path / name),
+        n_envs=2, n_steps=16, batch_size=16, n_epochs=2, warmup_steps=32, pretrain_updates=4,
+        dyn_width=8, ensemble=3, progress=False, train_at="rollout", threshold="fixed",
+        intrinsic_centre=False, graph_score="jacobian", epsilon=1e-3, **kw,
+    )  # fmt: skip
+    run = Run(config)
+    try:
+        run.model.learn(96, callback=run.callback, reset_num_timesteps=False)
+        buf = run.model.rollout_buffer
+        out = {k: np.array(getattr(buf, k)) for k in ("rewards", "returns", "advantages", "actions")}
+        rows = read_csv(run.log.path)
+    finally:
+        run.close()
+    return out, rows
+
+
+def test_reward_at_rollout_end_gives_the_per_step_rewards_returns_and_advantages(tmp_path):
+    """With the model unchanged within a rollout, scoring the whole rollout at its end in one batch
+    and recomputing SB3's returns gives what scoring each step did."""
+    import numpy as np
+
+    step, rows_step = _buffers_after(tmp_path, "step", reward_at="step")
+    end, rows_end = _buffers_after(tmp_path, "end", reward_at="rollout")
+    np.testing.assert_array_equal(step["actions"], end["actions"])
+    assert rows_step[-1]["r_int_mean"] > 0 and rows_step[-1]["int_return"] > 0  # it took part
+    for k in ("rewards", "returns", "advantages"):
+        np.testing.assert_allclose(end[k], step[k], rtol=1e-5, atol=1e-6, err_msg=k)
+    for a, b in zip(rows_step, rows_end, strict=True):
+        for col in ("r_int_mean", "r_int_raw_mean", "int_return", "ext_return", "graph_density"):
+            va, vb = a[col], b[col]
+            assert (math.isnan(va) and math.isnan(vb)) or va == pytest.approx(vb, rel=1e-4, abs=1e-7), col

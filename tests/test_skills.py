@@ -29,6 +29,7 @@ from elden_kitchen.kitchen_skills import (
 from elden_kitchen.scene import ARM_JOINTS, build_scene
 from elden_kitchen.sim import KitchenSim
 from elden_kitchen.skills.arm import ArmIds, ArmSpec
+from elden_kitchen.skills.contact import lowest_point
 from elden_kitchen.skills.errors import SkillConfigError
 from elden_kitchen.skills.ik import ArmIK, IKParams, rotation_z_down
 from elden_kitchen.skills.kinematics import kinematic_model
@@ -412,3 +413,30 @@ def test_controller_on_plain_mujoco_ramps_like_kitchen_sim():
     stepper = mujoco_stepper(m, b)
     stepper(3)  # without ctrl the commands stay
     np.testing.assert_array_equal(b.ctrl, target)
+
+
+def test_a_held_object_lowered_onto_another_stops_there_like_a_collision_reflex(kitchen):
+    """Butter brought to a burner the meatball lies on: the move stops on touching it ("blocked"),
+    the meatball is not driven into the burner, and the butter can still be set down on it."""
+    sim, ks = kitchen
+    for skill in (MOVE_TO_MEATBALL, GRASP, MOVE_TO_STOVE, DROP):
+        assert ks.run(skill).success, SKILL_NAMES[skill]
+    d, ids = sim.data, sim.ids
+    burner = d.site_xpos[ids.burner_site].copy()
+    ball = d.xpos[ids.meatball_body].copy()
+    radius = float(sim.model.geom_size[ids.meatball_geom][0])
+    assert np.linalg.norm(ball[:2] - burner[:2]) < sim.geometry.burner_radius
+    assert ball[2] == pytest.approx(burner[2] + radius, abs=1.5e-3)  # resting on the burner
+    for skill in (MOVE_TO_BUTTER, GRASP):
+        assert ks.run(skill).success, SKILL_NAMES[skill]
+    r = ks.run(MOVE_TO_STOVE)
+    assert not r.success and r.reason == "blocked: the butter touched meatball/ball", r
+    # Without the reflex the arm reached its goal 2 cm above the burner through the meatball,
+    # pressing it ~9 mm into the burner; the reflex lifts the butter back off it.
+    assert d.xpos[ids.meatball_body][2] == pytest.approx(burner[2] + radius, abs=1.5e-3)
+    gap = lowest_point(sim.model, d, ks.objects["butter"].geoms.ids) - (ball[2] + radius)
+    assert 0.0 < gap < 0.03  # hovering just above the meatball, not pressing on it
+    assert ks.held() == "butter"
+    r = ks.run(DROP)
+    assert r.success, r
+    assert np.linalg.norm(d.xpos[ids.meatball_body][:2] - burner[:2]) < sim.geometry.burner_radius

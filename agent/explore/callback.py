@@ -5,7 +5,9 @@ step's transitions (s, a, true s') go into the replay, and with `train_at="step"
 `updates_per_step` updates (every `update_every` steps), so the next step's reward comes from the updated model, as in the
 original's interleaved loop. With `train_at="rollout"` the same number of updates runs in one block at
 `_on_rollout_end`, which SB3 calls after the advantages are computed, so it can train the model but
-never change this rollout's rewards. Both make the same updates on the same schedule of data;
+never change this rollout's rewards (unless `reward_at="rollout"`: then the rollout's intrinsic
+rewards are computed first, in one batch, added to SB3's rollout buffer, and the returns and advantages
+recomputed from the buffer with SB3's own method). Both make the same updates on the same schedule of data;
 `train_at="step"` keeps the reward fresh and costs the same (see the report in `runlog`'s timing
 columns).
 
@@ -125,6 +127,17 @@ class DynamicsCallback(BaseCallback):
         return True
 
     def _on_rollout_end(self) -> None:
+        r_int = self.wrapper.score_rollout()  # reward_at="rollout": this rollout's rewards, now
+        if r_int is not None:
+            buf = cast(OnPolicyAlgorithm, self.model).rollout_buffer
+            if r_int.shape != buf.rewards.shape:
+                raise RuntimeError(
+                    f"the deferred intrinsic rewards {r_int.shape} do not match the rollout {buf.rewards.shape}"
+                )
+            buf.rewards += r_int.astype(buf.rewards.dtype)
+            # SB3 computed the returns before this callback: recompute them with the added reward.
+            buf.compute_returns_and_advantage(last_values=self.locals["values"], dones=self.locals["dones"])
+            self._r_int_sum += float(r_int.sum())
         if self.learner is not None and self._pending:
             self.learner.update(self._pending)
             self._pending = 0

@@ -13,6 +13,9 @@ metadata. Defaults follow the seed's Table 4 where they fit a 2-core CPU; where 
 | `threshold` | `density`: ε follows the scores so that the graph keeps `target_density` of its off-diagonal entries | fixed ε = 3e-4 | the score's scale drifts ~25x while the model trains (science audit, §1 row 4), so no fixed ε is right for long; the rule reads only the model's own scores, never ground truth |
 | `categorical_output` | `prob` | the loss | our graph differentiates the prediction (`agent/graph.py`), not the loss; with log p, classes the model rules out give spurious scores of ~5 against 0.03-0.16 for true edges (audit §2.2) |
 | `policy_obs` | `features`: normalized, hand-relative positions, held/touched flags, time | the same (the original's policy keys) | raw world coordinates hide "the hand is at X" in 2 cm of a 3.5 m range |
+| `graph_score` | `probe:1:top2`: one random-sign projection per output, the 2 likeliest classes of each categorical output | the exact input Jacobian | one backward instead of one per output slot; the same Thawing detection ROC AUC on the same model (0.775 vs 0.777, docs/results); `jacobian` stays selectable |
+| `reward_at` | `rollout`: the whole rollout scored in one batch at its end, added to SB3's rollout buffer | every step | per-call overhead dominates a score at 8 transitions: the reward's cost per step falls ~2.5x (`benchmarks/train_step.py`) |
+| `dyn_penalty_every` | 4: the partial-derivative penalty on every 4th update, weighted 4x | every update | the same expected gradient for a quarter of the double backwards |
 | `intrinsic_centre` | on | off | success ends the episode; an uncentred bonus above 1 - gamma per step makes success the worse choice (`rewards.RunningCentre`) |
 
 Everything else is Table 4 (lr 1e-4, batch 32, clip 0.1, tanh [128, 128], GAE 0.98, intrinsic
@@ -125,11 +128,26 @@ class TrainConfig:
         default="step",
         metadata=_help("when the dynamics updates run: after every env step, or all at each rollout's end"),
     )
+    reward_at: Literal["step", "rollout"] = field(
+        default="rollout",
+        metadata=_help(
+            "when the intrinsic reward is computed: per env step with the model of that step, or for the "
+            "whole rollout at its end in one batch (then added to SB3's rollout buffer and the returns "
+            "and advantages recomputed)"
+        ),
+    )
     dyn_lr: float = field(default=3e-4, metadata=_help("dynamics Adam learning rate"))
     dyn_batch: int = field(default=32, metadata=_help("transitions per ensemble member per update"))
     ensemble: int = field(default=5, metadata=_help("ensemble members"))
     dyn_width: int = field(
         default=32, metadata=_help("width of the dynamics networks' MLPs and attention (4 heads)")
+    )
+    dyn_penalty_every: int = field(
+        default=4,
+        metadata=_help(
+            "dynamics updates between those that carry the partial-derivative penalty, which then weighs "
+            "this many times (the same expected gradient for a quarter of the double backwards at 4)"
+        ),
     )
     dyn_lam: float = field(
         default=1e-3, metadata=_help("partial-derivative penalty after annealing (0: off)")
@@ -167,7 +185,7 @@ class TrainConfig:
         metadata=_help("what the graph differentiates for a categorical output: p, log p or 2 sqrt(p)"),
     )
     graph_score: str = field(
-        default="jacobian",
+        default="probe:1:top2",
         metadata=_help(
             "elden's graph score (agent/graph.py): jacobian (exact, one backward per output slot), "
             "jacobian:top2 (only the 2 likeliest classes of each categorical output), probe:P[:top2] "
@@ -197,11 +215,13 @@ class TrainConfig:
             )
         if not 0.0 < float(self.target_density) < 1.0:
             raise AgentConfigError(f"target_density must lie in (0, 1), got {self.target_density}")
+        if self.reward_at not in ("step", "rollout"):
+            raise AgentConfigError(f"reward_at must be 'step' or 'rollout', got {self.reward_at!r}")
         if self.train_at not in ("step", "rollout"):
             raise AgentConfigError(f"train_at must be 'step' or 'rollout', got {self.train_at!r}")
         for name in ("steps", "checkpoint_every", "n_envs", "workers", "n_steps", "batch_size", "n_epochs",
-                     "updates_per_step", "update_every", "dyn_batch", "ensemble", "dyn_width",
-                     "replay_capacity"):  # fmt: skip
+                     "updates_per_step", "update_every", "dyn_batch", "dyn_penalty_every", "ensemble",
+                     "dyn_width", "replay_capacity"):  # fmt: skip
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise AgentConfigError(f"{name} must be an integer >= 1, got {v!r}")

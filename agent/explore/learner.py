@@ -66,6 +66,7 @@ def dynamics_config(spec: SpecView, config: TrainConfig, n_batches: int) -> Dyna
         batch_size=config.dyn_batch,
         n_batches=n_batches,
         lam=config.dyn_lam,
+        penalty_every=config.dyn_penalty_every,
         mixup_alpha=config.mixup_alpha if categorical else 0.0,
         epsilon=config.epsilon,
         categorical_output=config.categorical_output,

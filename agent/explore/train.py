@@ -223,7 +223,7 @@ class Run:
         encoder = policy_observation(config, spec, space if isinstance(space, spaces.Dict) else None)
         self.venv = IntrinsicRewardVecEnv(
             self.raw_venv, spec, self.learner, config.intrinsic_coef, centre=config.intrinsic_centre,
-            encoder=encoder,
+            encoder=encoder, defer=config.reward_at == "rollout",
         )  # fmt: skip
         self.log = CsvLog(self.out / "progress.csv")
         self.resumed_from: int | None = None

@@ -11,6 +11,13 @@ Each info gets `r_ext` and `r_int` (the scaled, centred part); at an episode's e
 length, success (any step's `info["success"]`) and normalized stage (the largest
 `info["normalized_stage"]` of the episode; NaN when the env reports none).
 
+With `defer` (`TrainConfig.reward_at="rollout"`) the wrapper only records each step's transition
+(the step's reward is the env's; `info["r_int"]` is 0), and `score_rollout()` (the callback calls it
+at the rollout's end) scores all of them in one batch with the model as it is then, centres them as
+one batch and returns the (steps, envs) intrinsic rewards for the rollout buffer; the episodes'
+intrinsic returns are completed then. One batch of n_steps x n_envs transitions costs a fraction of
+n_steps batches of n_envs (per-call overhead dominates a graph score at batch 8).
+
 The policy sees the encoder's view: `policy_obs.PolicyFeatures` (the training default), or
 `PolicyObservation`'s encoding: one float32 Box per factor, categorical variables
 one-hot (so SB3's MultiInputPolicy reads classes, not class indices as magnitudes), continuous
@@ -124,6 +131,7 @@ class IntrinsicRewardVecEnv(VecEnvWrapper):
         onehot: bool = True,
         centre: bool = True,
         encoder: Any = None,
+        defer: bool = False,
     ):
         if spec is None:
             spec = venv.get_attr("factor_spec", indices=[0])[0]
@@ -132,6 +140,11 @@ class IntrinsicRewardVecEnv(VecEnvWrapper):
         self.encoder = encoder or PolicyObservation(self.spec, onehot, raw_space)
         super().__init__(venv, observation_space=self.encoder.space)
         self.learner, self.coef = learner, float(coef)
+        self.defer = bool(defer) and learner is not None
+        # Deferred steps of this rollout: (s, a, true s', model started) and the episodes they ended.
+        self._deferred: list[tuple[np.ndarray, np.ndarray, np.ndarray, bool]] = []
+        self._deferred_ends: list[list[tuple[int, dict[str, float]]]] = []
+        self._int_at_defer = np.zeros(self.num_envs)
         self.centre = RunningCentre() if centre else None
         n = self.num_envs
         self._last_flat: np.ndarray | None = None
@@ -167,7 +180,13 @@ class IntrinsicRewardVecEnv(VecEnvWrapper):
                 infos[d]["terminal_observation"] = self.encoder.single(term)
         self.last_transition = (self._last_flat, self._actions, true_next)
         r_int = np.zeros(self.num_envs)
-        if self.learner is not None and self.learner.started:
+        if self.defer:
+            if not self._deferred:
+                self._int_at_defer = self._ep["int"].copy()
+            started = self.learner is not None and self.learner.started
+            self._deferred.append((self._last_flat, self._actions, true_next, started))
+            self._deferred_ends.append([])
+        elif self.learner is not None and self.learner.started:
             raw, stats = self.learner.reward(self._last_flat, self._actions, true_next)
             stats = {**stats, "r_int_raw": float(np.mean(raw))}
             r_int = self.coef * (self.centre(raw) if self.centre is not None else raw)
@@ -194,10 +213,43 @@ class IntrinsicRewardVecEnv(VecEnvWrapper):
                 }  # fmt: skip
                 info["exploration_episode"] = summary
                 self.completed.append(summary)
+                if self.defer:
+                    self._deferred_ends[-1].append((i, summary))
                 for key, acc in ep.items():
                     acc[i] = np.nan if key == "stage" else 0.0
         self._last_flat = next_flat
         return self.encoder(obs), (rew + r_int).astype(np.float32), dones, infos
+
+    def score_rollout(self) -> np.ndarray | None:
+        """With `defer`: the scaled, centred intrinsic rewards (steps, envs) of the steps since the
+        last call, scored in one batch (0 for steps before the model started); the episodes that
+        ended in them get their intrinsic return. None when nothing was deferred."""
+        if not self.defer or not self._deferred:
+            return None
+        steps = self._deferred
+        self._deferred = []
+        ends, self._deferred_ends = self._deferred_ends, []
+        n = self.num_envs
+        r_int = np.zeros((len(steps), n))
+        live = [t for t, step in enumerate(steps) if step[3]]
+        if live and self.learner is not None:
+            obs, act, nxt = (np.concatenate([steps[t][k] for t in live]) for k in range(3))
+            raw, stats = self.learner.reward(obs, act, nxt)
+            stats = {**stats, "r_int_raw": float(np.mean(raw))}
+            scored = self.coef * (self.centre(raw) if self.centre is not None else raw)
+            r_int[live] = scored.reshape(len(live), n)
+            for k, v in stats.items():
+                self.step_stats[k] = self.step_stats.get(k, 0.0) + v * len(live)
+            self.step_stats["n"] = self.step_stats.get("n", 0.0) + len(live)
+        acc = self._int_at_defer.copy()
+        for t, ended in enumerate(ends):
+            acc += r_int[t]
+            for i, summary in ended:
+                summary["int_return"] = float(acc[i])
+                acc[i] = 0.0
+        # The episodes still running carry their intrinsic return so far into the next rollout.
+        self._ep["int"][:] = acc
+        return r_int
 
     def pop_completed(self) -> list[dict[str, float]]:
         out, self.completed = self.completed, []
@@ -211,6 +263,8 @@ class IntrinsicRewardVecEnv(VecEnvWrapper):
         return out
 
     def state_dict(self) -> dict[str, Any]:
+        if self._deferred:
+            raise RuntimeError("a checkpoint between rollouts only: this rollout's deferred rewards are not scored yet")
         return {
             "last_flat": None if self._last_flat is None else self._last_flat.copy(),
             "episode": {k: v.copy() for k, v in self._ep.items()},

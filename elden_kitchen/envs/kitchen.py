@@ -455,6 +455,10 @@ class KitchenEnv(_KitchenBase):
       press 0.1 m/s; gripper 0.3 s to close) and travels 3 cm higher (clear of a pot on the burner at
       speed); melt_time 5 -> 1.6 s and cook_time 6 -> 2.4 s keep the scripted solution at 33 skills
       (25-40). A skill now takes ~0.7 s simulated on average instead of ~1.2 s.
+    - v0, collision reflex: a held object lowered onto another (butter brought to a burner the
+      meatball lies on) stops the MOVE_TO there, failed with "blocked: the butter touched
+      meatball/ball", instead of driving on and pressing the other object ~1 cm into the burner (the
+      stored penetration later threw it off the counter: random-action fuzzing, 1 episode in 300).
     """
 
     ENV_ID = "Kitchen-v0"
