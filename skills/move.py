@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 import mujoco
+import numpy as np
 
 from .contact import lowest_point, others_touched, pads_touching
 from .controller import ArmController

@@ -264,7 +264,9 @@ class IntrinsicRewardVecEnv(VecEnvWrapper):
 
     def state_dict(self) -> dict[str, Any]:
         if self._deferred:
-            raise RuntimeError("a checkpoint between rollouts only: this rollout's deferred rewards are not scored yet")
+            raise RuntimeError(
+                "a checkpoint between rollouts only: this rollout's deferred rewards are not scored yet"
+            )
         return {
             "last_flat": None if self._last_flat is None else self._last_flat.copy(),
             "episode": {k: v.copy() for k, v in self._ep.items()},
