@@ -1,0 +1,146 @@
+"""Methods over seeds: a markdown table (mean +- std over seeds) and the curves, from `train` folders.
+
+    python benchmarks/compare_methods.py --root runs17/Thawing --out docs/results/thawing_3seeds \
+        [--windows 0-10000 10000-20000 20000-30400] [--smooth 3]
+
+ROOT holds METHOD/seedS/ run folders (each `progress.csv`, `config.json`, and optionally `eval.json`
+from `elden-kitchen evaluate RUN --json --out RUN/eval.json`). Per method and seed:
+
+- eval success: the trained policy's success rate on the evaluation episodes (`eval.json`);
+- training success in each step window: the episode-weighted mean of the rollouts' success rates;
+- steps to a training success of 0.5 and of 0.8: the first rollout whose success rate, averaged over
+  `smooth` consecutive rollouts, reaches it (censored at the run's last step, shown as ">N");
+- wall time of the run [s] (shared machine: compare within a row, not across sessions).
+
+Writes OUT.md (the table, the seeds, the budgets) and OUT.png (per-seed curves thin, the mean thick).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from elden_kitchen.agent.atomic import save_figure
+from elden_kitchen.agent.explore.runlog import read_csv
+
+
+def _window(rows: list[dict], lo: int, hi: int) -> float:
+    num = den = 0.0
+    for r in rows:
+        if lo < r["step"] <= hi and r["episodes"] and not math.isnan(r["success_rate"]):
+            n = r["episodes_in_rollout"]
+            num += r["success_rate"] * n
+            den += n
+    return num / den if den else math.nan
+
+
+def _first(step: np.ndarray, sr: np.ndarray, level: float, smooth: int) -> float:
+    if len(sr) < smooth:
+        return math.nan
+    kernel = np.ones(smooth) / smooth
+    run = np.convolve(np.nan_to_num(sr, nan=0.0), kernel, mode="valid")
+    hit = np.flatnonzero(run >= level)
+    return float(step[hit[0] + smooth - 1]) if len(hit) else math.inf
+
+
+def _load(run: Path) -> dict:
+    rows = read_csv(run / "progress.csv")
+    prev = 0
+    for r in rows:  # episodes is cumulative: the rollout's own count weighs its success rate
+        r["episodes_in_rollout"] = r["episodes"] - prev
+        prev = r["episodes"]
+    ev = run / "eval.json"
+    return {
+        "rows": rows,
+        "eval": json.loads(ev.read_text())["success_rate"] if ev.is_file() else math.nan,
+        "steps": rows[-1]["step"] if rows else 0,
+        "wall": rows[-1]["wall_s"] if rows else math.nan,
+    }
+
+
+def _ms(values: list[float], digits: int = 2) -> str:
+    v = [x for x in values if not math.isnan(x)]
+    if not v:
+        return "-"
+    if any(math.isinf(x) for x in v):
+        return _censored(v)
+    return f"{np.mean(v):.{digits}f} ± {np.std(v):.{digits}f}" if len(v) > 1 else f"{v[0]:.{digits}f}"
+
+
+def _censored(v: list[float]) -> str:
+    done = [x for x in v if not math.isinf(x)]
+    return f"{len(done)}/{len(v)} reached" + (f" (mean of those {np.mean(done):.0f})" if done else "")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--root", required=True, type=Path)
+    p.add_argument("--out", required=True, type=Path, help="OUT.md and OUT.png are written")
+    p.add_argument("--windows", nargs="+", default=["0-10000", "10000-20000", "20000-30400"])
+    p.add_argument("--smooth", type=int, default=3, help="rollouts averaged for steps-to-level")
+    a = p.parse_args()
+    windows = [tuple(int(x) for x in w.split("-")) for w in a.windows]
+    runs: dict[str, dict[int, dict]] = {}
+    for method_dir in sorted(d for d in a.root.iterdir() if d.is_dir()):
+        for seed_dir in sorted(method_dir.glob("seed*")):
+            if (seed_dir / "progress.csv").is_file():
+                runs.setdefault(method_dir.name, {})[int(seed_dir.name[4:])] = _load(seed_dir)
+    if not runs:
+        raise SystemExit(f"no METHOD/seedS/progress.csv under {a.root}")
+    head = ["method", "seeds", "steps", "eval success"]
+    head += [f"train success {lo // 1000}k-{hi // 1000}k" for lo, hi in windows]
+    head += ["steps to 0.5", "steps to 0.8", "wall [s]"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for method, by_seed in runs.items():
+        seeds = sorted(by_seed)
+        rs = [by_seed[s] for s in seeds]
+        cells = [method, ",".join(map(str, seeds)), "/".join(sorted({str(r["steps"]) for r in rs}))]
+        cells.append(_ms([r["eval"] for r in rs]))
+        cells += [_ms([_window(r["rows"], lo, hi) for r in rs]) for lo, hi in windows]
+        for level in (0.5, 0.8):
+            firsts = []
+            for r in rs:
+                step = np.array([x["step"] for x in r["rows"]], float)
+                sr = np.array([x["success_rate"] for x in r["rows"]], float)
+                firsts.append(_first(step, sr, level, a.smooth))
+            cells.append(_ms(firsts, 0))
+        cells.append(_ms([r["wall"] for r in rs], 0))
+        lines.append("| " + " | ".join(cells) + " |")
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    a.out.with_suffix(".md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for i, (method, by_seed) in enumerate(runs.items()):
+        colour = f"C{i}"
+        grid = np.linspace(0, max(r["steps"] for r in by_seed.values()), 60)
+        curves = []
+        for r in by_seed.values():
+            step = np.array([x["step"] for x in r["rows"]], float)
+            sr = np.array([x["success_rate"] for x in r["rows"]], float)
+            ok = np.isfinite(sr)
+            ax.plot(step[ok], sr[ok], color=colour, alpha=0.25, linewidth=0.8)
+            curves.append(np.interp(grid, step[ok], sr[ok], left=np.nan, right=np.nan))
+        ax.plot(grid, np.nanmean(np.array(curves), axis=0), color=colour, linewidth=2,
+                label=f"{method} (mean of {len(curves)} seeds)")  # fmt: skip
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("training success rate per rollout")
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right")
+    ax.set_title(str(a.root.name))
+    save_figure(fig, a.out.with_suffix(".png"))
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()
