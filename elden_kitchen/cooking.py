@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import enum
 import math
+import operator
 from dataclasses import dataclass, field
 
 from .errors import ConfigError
@@ -243,9 +244,15 @@ def at_rest(state: KitchenState) -> bool:
     return state.heat == 0.0 and not state.switch_on
 
 
+_wakes = operator.attrgetter(*WAKES)  # one fact's value, or a tuple of them
+
+
 def idle(state: KitchenState, facts: Facts) -> bool:
     """`transition(state, facts, dt)` returns `state` unchanged for every dt (tested)."""
-    return at_rest(state) and not any(getattr(facts, f) for f in WAKES)
+    if not (state.heat == 0.0 and not state.switch_on):  # at_rest, inlined: every 5 physics steps
+        return False
+    woken = _wakes(facts)
+    return not (any(woken) if len(WAKES) > 1 else woken)
 
 
 def initial_state() -> KitchenState:

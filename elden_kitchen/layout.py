@@ -229,7 +229,7 @@ def _valid(c: dict[str, np.ndarray], p: LayoutParams, entities: tuple[Entity, ..
                     offset + local[:, 1][None, :, None] * np.stack([-axis[:, 1], axis[:, 0]], 1)[:, None, :]
                 )
         else:
-            offset = local[:, :2][None, :, :] + np.zeros((k, 1, 2))
+            offset = local[:, :2][None, :, :]  # (1, j, 2): broadcast over the candidates
         fp[e.name] = (offset + c[e.name][:, None, :], local[:, 2])
     ok = np.ones(k, dtype=bool)
 

@@ -17,7 +17,6 @@ MuJoCo's w-x-y-z order, their sign kept continuous along an episode (w >= 0 at r
 from __future__ import annotations
 
 from collections.abc import Callable
-from functools import lru_cache
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -35,6 +34,12 @@ if TYPE_CHECKING:
 FACTORS = factor_names()
 """The kitchen's factors in observation order (`entities.FACTORS`)."""
 
+
+def _clip(x: float, lo: float, hi: float) -> float:
+    """`np.clip` of one float, the same value (signed zeros and NaN included) without NumPy's call cost."""
+    return min(max(x, lo), hi)
+
+
 # How each non-pose variable of an entity's factor is measured ("pos" and "quat" come from its body).
 READINGS: dict[tuple[str, str], Callable[[KitchenSim], float]] = {
     ("butter", "melt"): lambda sim: sim.cooking_state.butter_melt,
@@ -42,7 +47,7 @@ READINGS: dict[tuple[str, str], Callable[[KitchenSim], float]] = {
     ("meatball", "status"): lambda sim: float(sim.cooking_state.meatball_status),
     ("stove", "on"): lambda sim: float(sim.cooking_state.stove_on),
     ("stove", "heat"): lambda sim: sim.cooking_state.heat,
-    ("switch", "angle"): lambda sim: float(np.clip(sim.data.qpos[sim.ids.switch_qpos], *SWITCH_RANGE)),
+    ("switch", "angle"): lambda sim: _clip(float(sim.data.qpos[sim.ids.switch_qpos]), *SWITCH_RANGE),
 }
 
 
@@ -60,19 +65,41 @@ def kitchen_factor_spec(
     return FactorSpec(factors, action_n=n_actions, action_size=action_size)
 
 
-@lru_cache(maxsize=8)
-def _plan(entities: tuple[Entity, ...]) -> tuple[tuple[str, tuple[str, ...]], ...]:
-    """(entity, names of its variables after "pos") in factor order, checked against READINGS once."""
+# A factor's plan: (name, body id, segments after "pos"): None for the quaternion, else a run of
+# consecutive readings (one array per run: fewer small arrays to concatenate).
+Segment = tuple[Callable[["KitchenSim"], float], ...] | None
+Plan = tuple[tuple[str, int, tuple[Segment, ...]], ...]
+# The plan of each scene's entity table, by the id of its `SceneIds.entities` (kept alive beside it, so
+# the id is not reused): one dict lookup per call, not a hash of the table.
+_PLANS: dict[int, tuple[object, Plan]] = {}
+
+
+def _plan(sim: KitchenSim) -> Plan:
+    """Each entity's factor in factor order: its body and how its variables are read, checked once."""
+    ids = sim.ids.entities
+    hit = _PLANS.get(id(ids))
+    if hit is not None and hit[0] is ids:
+        return hit[1]
     out = []
-    for e in factor_entities(entities):
-        rest = tuple(v.name for v in e.variables[1:])
+    for e in factor_entities(sim.scene.entities):
+        rest = [v.name for v in e.variables[1:]]
         missing = [v for v in rest if v != "quat" and (e.name, v) not in READINGS]
         if missing:
             raise ConfigError(
                 f"entity {e.name!r}: no reading for variable(s) {missing}; add them to READINGS"
             )
-        out.append((e.name, rest))
-    return tuple(out)
+        segments: list[Segment] = []
+        for v in rest:
+            if v == "quat":
+                segments.append(None)
+            elif segments and segments[-1] is not None:
+                segments[-1] = (*segments[-1], READINGS[e.name, v])
+            else:
+                segments.append((READINGS[e.name, v],))
+        out.append((e.name, sim.ids.entity(e.name).body, tuple(segments)))
+    plan = tuple(out)
+    _PLANS[id(ids)] = (ids, plan)
+    return plan
 
 
 def _continuous(q: np.ndarray, prev: np.ndarray | None) -> np.ndarray:
@@ -99,12 +126,11 @@ def observe(sim: KitchenSim, prev: dict[str, np.ndarray] | None = None) -> dict[
 
     out = {
         "eef": np.concatenate([d.site_xpos[ids.tcp_site], quat("eef", tcp_quat)]),
-        "gripper": np.array([float(np.clip(d.qpos[ids.finger_qpos].sum(), 0.0, 2 * FINGER_OPEN))]),
+        "gripper": np.array([_clip(float(d.qpos[ids.finger_qpos].sum()), 0.0, 2 * FINGER_OPEN)]),
     }
-    for name, rest in _plan(sim.scene.entities):
-        body = ids.entity(name).body
+    for name, body, segments in _plan(sim):
         parts = [d.xpos[body]]
-        for v in rest:
-            parts.append(quat(name, d.xquat[body]) if v == "quat" else [READINGS[name, v](sim)])
+        for seg in segments:
+            parts.append(quat(name, d.xquat[body]) if seg is None else [read(sim) for read in seg])
         out[name] = np.concatenate(parts)
     return {k: np.asarray(v, dtype=np.float32) for k, v in out.items()}
