@@ -88,6 +88,12 @@ class Layout:
         )
         object.__setattr__(self, "seed", seed)
 
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        if "positions" not in state:  # pickled before the entity table (a checkpoint's sim snapshot)
+            seed = state.pop("seed", None)
+            state = Layout(seed=seed, **state).__dict__
+        self.__dict__.update(state)
+
     def xy(self, name: str) -> tuple[float, float]:
         """The (x, y) position of entity `name` [m]."""
         for k, v in self.positions:

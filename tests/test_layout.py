@@ -92,3 +92,16 @@ def test_apply_layout_resets_arm_switch_and_objects():
     assert d.qpos[ids.switch_qpos] == m.jnt_range[ids.switch_joint][0]
     np.testing.assert_allclose(d.xpos[ids.pot_body][:2], layout.pot)
     np.testing.assert_allclose(m.body_pos[ids.stove_body][:2], layout.stove)
+
+
+def test_a_layout_pickled_before_the_entity_table_still_loads():
+    import pickle
+
+    new = sample_layout(3)
+    old = object.__new__(Layout)  # the state of the five-field Layout of earlier versions
+    old_state = {n: new.xy(n) for n in ("stove", "switch", "pot", "butter", "meatball")}
+    old_state.update(pot_yaw=new.pot_yaw, butter_yaw=new.butter_yaw, seed=3)
+    old.__dict__.update(old_state)
+    loaded = pickle.loads(pickle.dumps(old))
+    assert loaded == new and loaded.seed == 3 and loaded.pot_yaw == new.pot_yaw
+    assert pickle.loads(pickle.dumps(new)) == new
