@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -130,7 +131,10 @@ def main() -> None:
             ok = np.isfinite(sr)
             ax.plot(step[ok], sr[ok], color=colour, alpha=0.25, linewidth=0.8)
             curves.append(np.interp(grid, step[ok], sr[ok], left=np.nan, right=np.nan))
-        ax.plot(grid, np.nanmean(np.array(curves), axis=0), color=colour, linewidth=2,
+        with warnings.catch_warnings():  # grid points past a run's end are NaN in every seed
+            warnings.simplefilter("ignore", RuntimeWarning)
+            mean = np.nanmean(np.array(curves), axis=0)
+        ax.plot(grid, mean, color=colour, linewidth=2,
                 label=f"{method} (mean of {len(curves)} seeds)")  # fmt: skip
     ax.set_xlabel("env steps")
     ax.set_ylabel("training success rate per rollout")
