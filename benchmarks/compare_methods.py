@@ -6,7 +6,8 @@
 ROOT holds METHOD/seedS/ run folders (each `progress.csv`, `config.json`, and optionally `eval.json`
 from `elden-kitchen evaluate RUN --json --out RUN/eval.json`). Per method and seed:
 
-- eval success: the trained policy's success rate on the evaluation episodes (`eval.json`);
+- eval success and eval stage: the trained policy's success rate and mean normalized stage on the
+  evaluation episodes (`eval.json`);
 - training success in each step window: the episode-weighted mean of the rollouts' success rates;
 - steps to a training success of 0.5 and of 0.8: the first rollout whose success rate, averaged over
   `smooth` consecutive rollouts, reaches it (censored at the run's last step, shown as ">N");
@@ -55,9 +56,11 @@ def _load(run: Path) -> dict:
         r["episodes_in_rollout"] = r["episodes"] - prev
         prev = r["episodes"]
     ev = run / "eval.json"
+    result = json.loads(ev.read_text()) if ev.is_file() else {}
     return {
         "rows": rows,
-        "eval": json.loads(ev.read_text())["success_rate"] if ev.is_file() else math.nan,
+        "eval": result.get("success_rate", math.nan),
+        "eval_stage": result.get("normalized_stage", math.nan),
         "steps": rows[-1]["step"] if rows else 0,
         "wall": rows[-1]["wall_s"] if rows else math.nan,
     }
@@ -92,7 +95,7 @@ def main() -> None:
                 runs.setdefault(method_dir.name, {})[int(seed_dir.name[4:])] = _load(seed_dir)
     if not runs:
         raise SystemExit(f"no METHOD/seedS/progress.csv under {a.root}")
-    head = ["method", "seeds", "steps", "eval success"]
+    head = ["method", "seeds", "steps", "eval success", "eval stage"]
     head += [f"train success {lo // 1000}k-{hi // 1000}k" for lo, hi in windows]
     head += ["steps to 0.5", "steps to 0.8", "wall [s]"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -101,6 +104,7 @@ def main() -> None:
         rs = [by_seed[s] for s in seeds]
         cells = [method, ",".join(map(str, seeds)), "/".join(sorted({str(r["steps"]) for r in rs}))]
         cells.append(_ms([r["eval"] for r in rs]))
+        cells.append(_ms([r["eval_stage"] for r in rs]))
         cells += [_ms([_window(r["rows"], lo, hi) for r in rs]) for lo, hi in windows]
         for level in (0.5, 0.8):
             firsts = []
