@@ -187,12 +187,7 @@ class IntrinsicRewardVecEnv(VecEnvWrapper):
             self._deferred.append((self._last_flat, self._actions, true_next, started))
             self._deferred_ends.append([])
         elif self.learner is not None and self.learner.started:
-            raw, stats = self.learner.reward(self._last_flat, self._actions, true_next)
-            stats = {**stats, "r_int_raw": float(np.mean(raw))}
-            r_int = self.coef * (self.centre(raw) if self.centre is not None else raw)
-            for k, v in stats.items():
-                self.step_stats[k] = self.step_stats.get(k, 0.0) + v
-            self.step_stats["n"] = self.step_stats.get("n", 0.0) + 1
+            r_int = self._score(self._last_flat, self._actions, true_next, steps=1)
         rew = np.asarray(rew, np.float64)
         ep = self._ep
         ep["ext"] += rew
@@ -220,6 +215,17 @@ class IntrinsicRewardVecEnv(VecEnvWrapper):
         self._last_flat = next_flat
         return self.encoder(obs), (rew + r_int).astype(np.float32), dones, infos
 
+    def _score(self, obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray, steps: int) -> np.ndarray:
+        """The scaled, centred intrinsic reward of a batch of `steps` vector steps' transitions; its
+        statistics go into `step_stats` weighted by `steps`, so their means stay per vector step."""
+        assert self.learner is not None
+        raw, stats = self.learner.reward(obs, action, next_obs)
+        stats = {**stats, "r_int_raw": float(np.mean(raw))}
+        for k, v in stats.items():
+            self.step_stats[k] = self.step_stats.get(k, 0.0) + v * steps
+        self.step_stats["n"] = self.step_stats.get("n", 0.0) + steps
+        return self.coef * (self.centre(raw) if self.centre is not None else raw)
+
     def score_rollout(self) -> np.ndarray | None:
         """With `defer`: the scaled, centred intrinsic rewards (steps, envs) of the steps since the
         last call, scored in one batch (0 for steps before the model started); the episodes that
@@ -234,13 +240,7 @@ class IntrinsicRewardVecEnv(VecEnvWrapper):
         live = [t for t, step in enumerate(steps) if step[3]]
         if live and self.learner is not None:
             obs, act, nxt = (np.concatenate([steps[t][k] for t in live]) for k in range(3))
-            raw, stats = self.learner.reward(obs, act, nxt)
-            stats = {**stats, "r_int_raw": float(np.mean(raw))}
-            scored = self.coef * (self.centre(raw) if self.centre is not None else raw)
-            r_int[live] = scored.reshape(len(live), n)
-            for k, v in stats.items():
-                self.step_stats[k] = self.step_stats.get(k, 0.0) + v * len(live)
-            self.step_stats["n"] = self.step_stats.get("n", 0.0) + len(live)
+            r_int[live] = self._score(obs, act, nxt, steps=len(live)).reshape(len(live), n)
         acc = self._int_at_defer.copy()
         for t, ended in enumerate(ends):
             acc += r_int[t]
