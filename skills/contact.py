@@ -35,20 +35,24 @@ def touching(pairs: np.ndarray, a: GeomSet, b: GeomSet) -> bool:
     return bool(((a.mask[g1] & b.mask[g2]) | (a.mask[g2] & b.mask[g1])).any())
 
 
-def touching_other(pairs: np.ndarray, a: GeomSet, exclude: GeomSet) -> bool:
-    """Whether any geom of `a` touches a geom outside `a` and outside `exclude`."""
+def _other_hits(pairs: np.ndarray, a: GeomSet, exclude: GeomSet) -> tuple[np.ndarray, np.ndarray]:
+    """Per contact: (geom 1 is in `a` and geom 2 outside `a` and `exclude`, the same the other way)."""
     g1, g2 = pairs[:, 0], pairs[:, 1]
     other1 = ~a.mask[g1] & ~exclude.mask[g1]
     other2 = ~a.mask[g2] & ~exclude.mask[g2]
-    return bool(((a.mask[g1] & other2) | (a.mask[g2] & other1)).any())
+    return a.mask[g1] & other2, a.mask[g2] & other1
+
+
+def touching_other(pairs: np.ndarray, a: GeomSet, exclude: GeomSet) -> bool:
+    """Whether any geom of `a` touches a geom outside `a` and outside `exclude`."""
+    first, second = _other_hits(pairs, a, exclude)
+    return bool((first | second).any())
 
 
 def others_touched(pairs: np.ndarray, a: GeomSet, exclude: GeomSet) -> list[int]:
     """The geoms outside `a` and `exclude` that a geom of `a` touches (sorted ids)."""
-    g1, g2 = pairs[:, 0], pairs[:, 1]
-    other1 = ~a.mask[g1] & ~exclude.mask[g1]
-    other2 = ~a.mask[g2] & ~exclude.mask[g2]
-    hits = np.concatenate([g2[a.mask[g1] & other2], g1[a.mask[g2] & other1]])
+    first, second = _other_hits(pairs, a, exclude)
+    hits = np.concatenate([pairs[first, 1], pairs[second, 0]])
     return sorted({int(g) for g in hits})
 
 
