@@ -1,7 +1,7 @@
 """Ground-truth local dependencies, derived from what the simulation did during a transition.
 
-Nothing here is written per skill. A `DependencyTracker` watches every physics step of a transition and
-marks child <- parent (factor level) when:
+Nothing here is written per skill. A `DependencyTracker` watches every control step (each `sim.step`
+call) of a transition and marks child <- parent (factor level) when:
 
 1. **contact**: factor P's geoms push factor C's geoms while C moves, with a net contact force (normal
    plus friction) above `FORCE_FRACTION` of C's weight, so that a resting passenger does not "move" its
@@ -33,6 +33,7 @@ transition as depending on every variable of each parent factor (and on the acti
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from typing import TYPE_CHECKING
 
@@ -89,6 +90,21 @@ def _min_masses(sim: KitchenSim, f: dict[str, int]) -> np.ndarray:
     return mass
 
 
+def _accumulate(
+    sums: dict[tuple[int, int], list[float]],
+    children: tuple[int, ...],
+    parents: tuple[int, ...],
+    f: list[float],
+) -> None:
+    """Add force `f` (3,) to `sums[c, p]` for every child factor c and parent factor p."""
+    for c in children:
+        for p in parents:
+            acc = sums.setdefault((c, p), [0.0, 0.0, 0.0])
+            acc[0] += f[0]
+            acc[1] += f[1]
+            acc[2] += f[2]
+
+
 class DependencyTracker:
     """Accumulates one transition's local dependencies: `begin`, then `observe` after every `sim.step`
     call (the env registers it in `sim.step_callbacks`, so it samples at the control rate), then `matrix()`."""
@@ -103,15 +119,12 @@ class DependencyTracker:
         self._mask = _geom_factor_masks(sim, f)
         self._edges = np.zeros((N, N + 1), dtype=bool)
         self._moved_any = np.zeros(N, dtype=bool)
-        self._prev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._prev: tuple | None = None
         self._prev_state: KitchenState | None = None
         self._prev_time = 0.0
         m, ids = sim.model, sim.ids
         g = float(np.linalg.norm(m.opt.gravity))
         self._min_force = FORCE_FRACTION * _min_masses(sim, f) * g  # (N,) [N]
-        self._shift = np.arange(N, dtype=np.int64)
-        self._bit = (1 << self._shift).astype(np.int64)
-        self._diag = np.eye(N, dtype=bool)
         # Rows 0, 1 (eef, gripper) are replaced by the tool's pose in `_poses`.
         self._pose_bodies = np.array(
             [ids.hand_body, ids.hand_body, *(ids.entity(n).body for n in self.factors[2:])]
@@ -119,30 +132,49 @@ class DependencyTracker:
         self._fingers = (int(ids.finger_qpos[0]), int(ids.finger_qpos[1]))
         self._finger_joint = int(ids.finger_joints[0])
         self._is_finger = (self._mask & (1 << f["gripper"])) != 0
+        self._mask_list = [int(v) for v in self._mask]
+        self._is_finger_list = [bool(v) for v in self._is_finger]
+        self._bits_of = [tuple(i for i in range(N) if v >> i & 1) for v in range(1 << N)]  # set bits
+        self._min_force_list = [float(v) for v in self._min_force]
+        bodies = [int(b) for b in self._pose_bodies[2:]]
+        self._span = slice(min(bodies), max(bodies) + 1)
+        self._rows = [b - min(bodies) for b in bodies]
+        self._tcp = int(ids.tcp_site)
+        self._switch_qpos = int(ids.switch_qpos)
+        self._gripper, self._switch = f["gripper"], f["switch"]
         # The state machines' rows, from what each cooking rule declares it reads (`cooking.RULES`).
-        self._rules = [
-            (r.writes, f[r.child], [f[p] for p in r.parents]) for r in RULES
-        ]  # (ngeom,) finger geoms
+        self._rules = [(r.writes, f[r.child], [f[p] for p in r.parents]) for r in RULES]
+        self._bind_views()
+
+    _LIVE = ("_xpos", "_xmat", "_tcp_xpos", "_tcp_xmat", "_qpos")
+
+    def _bind_views(self) -> None:
+        d = self.sim.data  # views, valid for the data's lifetime
+        self._xpos, self._xmat, self._qpos = d.xpos, d.xmat, d.qpos
+        self._tcp_xpos, self._tcp_xmat = d.site_xpos[self._tcp], d.site_xmat[self._tcp]
+
+    def __getstate__(self) -> dict:
+        # pickle and copy.deepcopy would detach the views: a copy binds its own, on its sim's data.
+        return {k: v for k, v in self.__dict__.items() if k not in self._LIVE}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind_views()
 
     # ------------------------------------------------------------------ per-step measurement
-    def _poses(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        d, ids = self.sim.data, self.sim.ids
-        pos = d.xpos[self._pose_bodies]  # (N, 3) copies; rows 0, 1 (eef, gripper) replaced by the tool
-        mat = d.xmat[self._pose_bodies]
-        pos[:2] = d.site_xpos[ids.tcp_site]
-        mat[:2] = d.site_xmat[ids.tcp_site]
-        st = self.sim.cooking_state
-        q = d.qpos
-        scalars = np.array(
-            [
-                q[self._fingers[0]] + q[self._fingers[1]],
-                q[ids.switch_qpos],
-                st.butter_melt,
-                st.meatball_cook,
-                st.heat,
-            ]
-        )
-        return pos, mat, scalars
+    # Per control step this runs on a handful of numbers (7 factors, ~10 contacts): Python floats
+    # beat NumPy's per-call cost there, so the measurement works on lists read once from MjData.
+    def _poses(self) -> tuple[list[list[float]], list[list[float]], tuple[float, float]]:
+        """(positions (N, 3), rotations (N, 9) row-major, (gripper opening, switch angle)); rows 0, 1
+        (eef, gripper) are the tool's pose."""
+        span, rows = self._span, self._rows
+        xpos, xmat = self._xpos[span].tolist(), self._xmat[span].tolist()  # basic slices: cheap
+        tcp_pos, tcp_mat = self._tcp_xpos.tolist(), self._tcp_xmat.tolist()
+        pos = [tcp_pos, tcp_pos, *(xpos[r] for r in rows)]
+        mat = [tcp_mat, tcp_mat, *(xmat[r] for r in rows)]
+        q = self._qpos
+        f0, f1 = self._fingers
+        return pos, mat, (float(q[f0] + q[f1]), float(q[self._switch_qpos]))
 
     def begin(self) -> None:
         """Start a transition at the current simulation state."""
@@ -152,27 +184,44 @@ class DependencyTracker:
         self._prev_state = self.sim.cooking_state
         self._prev_time = float(self.sim.data.time)
 
+    def _moved(self, now: tuple, prev: tuple, dt: float) -> list[bool]:
+        """Per factor: moved (or turned, or for the gripper and switch, its scalar changed) faster than
+        the thresholds over `dt` [s]."""
+        pos, mat, sc = now
+        ppos, pmat, psc = prev
+        move, turn = MOVE_SPEED * dt, TURN_SPEED * dt
+        moved = []
+        for p, pp, r, pr in zip(pos, ppos, mat, pmat):
+            dx, dy, dz = p[0] - pp[0], p[1] - pp[1], p[2] - pp[2]
+            if math.sqrt(dx * dx + dy * dy + dz * dz) > move:
+                moved.append(True)
+                continue
+            # rotation angle between consecutive orientations, from the trace of R_prev^T R
+            tr = sum(a * b for a, b in zip(pr, r))
+            moved.append(math.acos(min(max((tr - 1.0) / 2.0, -1.0), 1.0)) > turn)
+        rate = SCALAR_RATE * dt
+        moved[self._gripper] = abs(sc[0] - psc[0]) > rate
+        moved[self._switch] = moved[self._switch] or abs(sc[1] - psc[1]) > rate
+        return moved
+
     def observe(self) -> None:
         """Call after each `sim.step` of the transition (the contacts are those of the state reached)."""
         if self._prev is None:
             self.begin()
             return
         F = self._f
-        pos, mat, sc = self._poses()
-        ppos, pmat, psc = self._prev
-        dpos = np.sqrt(((pos - ppos) ** 2).sum(axis=1))
-        # rotation angle between consecutive orientations, from the trace of R_prev^T R
-        tr = np.einsum("ij,ij->i", pmat, mat)
-        drot = np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0))
-        dt = max(float(self.sim.data.time) - self._prev_time, 1e-9)
-        moved = (dpos > MOVE_SPEED * dt) | (drot > TURN_SPEED * dt)
-        moved[F["gripper"]] = abs(sc[0] - psc[0]) > SCALAR_RATE * dt
-        moved[F["switch"]] |= abs(sc[1] - psc[1]) > SCALAR_RATE * dt
-        self._moved_any |= moved
-
+        now = self._poses()
         d = self.sim.data
-        if d.ncon:
-            self._contact_edges(moved)
+        dt = max(float(d.time) - self._prev_time, 1e-9)
+        moved = self._moved(now, self._prev, dt)
+        bits = 0
+        for i, mv in enumerate(moved):
+            if mv:
+                bits |= 1 << i
+        if bits:
+            self._moved_any |= moved
+        if d.ncon and bits:  # a contact edge needs a factor that moved
+            self._contact_edges(moved, bits)
         if moved[F["butter"]] and self.sim.butter_welded:
             self._edges[F["butter"], F["pot"]] = True
 
@@ -183,54 +232,80 @@ class DependencyTracker:
                     if abs(getattr(st, name) - getattr(pst, name)) > _CHANGE.get(name, 0.0):
                         self._edges[child, parents] = True
                         break
-        self._prev = (pos, mat, sc)
+        self._prev = now
         self._prev_state = st
         self._prev_time = float(d.time)
 
-    def _contact_edges(self, moved: np.ndarray) -> None:
-        F, N = self._f, self._n
+    def _contact_edges(self, moved: list[bool], moved_bits: int) -> None:
         d = self.sim.data
         ncon = d.ncon
-        geoms = d.contact.geom[:ncon]
-        m1, m2 = self._mask[geoms[:, 0]], self._mask[geoms[:, 1]]
-        moved_bits = int(np.dot(moved, self._bit))
+        con = d.contact
+        mask = self._mask_list
+        geoms = con.geom[:ncon].tolist()
         # Only contacts between two factors, one of which moved, can make an edge.
-        keep = np.flatnonzero((m1 != 0) & (m2 != 0) & (m1 != m2) & (((m1 | m2) & moved_bits) != 0))
-        if not len(keep):
+        keep = []
+        for i, (g1, g2) in enumerate(geoms):
+            a, b = mask[g1], mask[g2]
+            if a and b and a != b and (a | b) & moved_bits:
+                keep.append(i)
+        if not keep:
             return
-        adr = d.contact.efc_address[keep]
-        dim = d.contact.dim[keep]
-        keep, adr, dim = keep[adr >= 0], adr[adr >= 0], dim[adr >= 0]
-        if not len(keep):
+        adr_all = con.efc_address[:ncon].tolist()
+        keep = [i for i in keep if adr_all[i] >= 0]
+        if not keep:
             return
-        # Elliptic cones: the first efc rows of a contact are its normal and tangent forces, in the contact
-        # frame (rows: normal from geom1 to geom2, tangent, tangent), acting on geom2.
+        dims = con.dim[:ncon].tolist()
+        frames = con.frame[:ncon].tolist()
         ef = d.efc_force
-        local = np.zeros((len(keep), 3))
-        local[:, 0] = ef[adr]
-        has_t = dim >= 3
-        local[has_t, 1] = ef[adr[has_t] + 1]
-        local[has_t, 2] = ef[adr[has_t] + 2]
-        on_2 = np.einsum("ij,ijk->ik", local, d.contact.frame[keep].reshape(-1, 3, 3))  # (k, 3) world
-        A = (m1[keep, None] >> self._shift) & 1  # (k, N) factors of geom1
-        B = (m2[keep, None] >> self._shift) & 1
-        gr = F["gripper"]
-        finger = self._is_finger[geoms[keep, 0]] | self._is_finger[geoms[keep, 1]]
-        if finger.any():
-            # A finger contact is the opening's doing only as a squeeze (force along the slide axis).
-            along = np.abs(on_2 @ d.xaxis[self._finger_joint])
-            across = finger & ~(along > SQUEEZE_FRACTION * np.linalg.norm(on_2, axis=1))
-            A[across, gr] = 0
-            B[across, gr] = 0
+        N, gr = self._n, self._gripper
+        grip_bit = 1 << gr
+        bits_of = self._bits_of
+        is_finger = self._is_finger_list
+        slide = (
+            d.xaxis[self._finger_joint].tolist()
+            if any(is_finger[geoms[i][0]] or is_finger[geoms[i][1]] for i in keep)
+            else None
+        )
+        plus: dict[tuple[int, int], list[float]] = {}  # (c, p): summed force on c from p, geom2's side
+        minus: dict[tuple[int, int], list[float]] = {}  # ... geom1's side
+        touch = 0  # bits of the factors touching the fingers
+        for i in keep:
+            g1, g2 = geoms[i]
+            adr = adr_all[i]
+            # Elliptic cones: the first efc rows of a contact are its normal and tangent forces, in the
+            # contact frame (rows: normal from geom1 to geom2, tangent, tangent), acting on geom2.
+            f0 = float(ef[adr])
+            f1, f2 = (float(ef[adr + 1]), float(ef[adr + 2])) if dims[i] >= 3 else (0.0, 0.0)
+            fr = frames[i]
+            on_2 = [f0 * fr[k] + f1 * fr[3 + k] + f2 * fr[6 + k] for k in range(3)]  # world
+            a, b = mask[g1], mask[g2]
+            if slide is not None and (is_finger[g1] or is_finger[g2]):
+                # A finger contact is the opening's doing only as a squeeze (force along the slide axis).
+                along = abs(on_2[0] * slide[0] + on_2[1] * slide[1] + on_2[2] * slide[2])
+                norm = math.sqrt(on_2[0] * on_2[0] + on_2[1] * on_2[1] + on_2[2] * on_2[2])
+                if not along > SQUEEZE_FRACTION * norm:
+                    a &= ~grip_bit
+                    b &= ~grip_bit
+            _accumulate(plus, bits_of[b], bits_of[a], on_2)
+            _accumulate(minus, bits_of[a], bits_of[b], on_2)
+            if b & grip_bit:
+                touch |= a
+            if a & grip_bit:
+                touch |= b
         # force[c, p]: net force on factor c from factor p (geom2's side gets +on_2, geom1's side -on_2)
-        force = np.einsum("ic,ip,ik->cpk", B, A, on_2) - np.einsum("ic,ip,ik->cpk", A, B, on_2)
-        pushed = np.linalg.norm(force, axis=2) > self._min_force[:, None]
-        pushed[self._diag] = False
-        self._edges[:, :N] |= pushed & moved[:, None]
+        min_force, edges = self._min_force_list, self._edges
+        zero = (0.0, 0.0, 0.0)
+        for c, p in plus.keys() | minus.keys():
+            if c == p or not moved[c]:
+                continue
+            fp, fm = plus.get((c, p), zero), minus.get((c, p), zero)
+            x, y, z = fp[0] - fm[0], fp[1] - fm[1], fp[2] - fm[2]
+            if math.sqrt(x * x + y * y + z * z) > min_force[c]:
+                edges[c, p] = True
         if moved[gr]:
-            touch = (B[:, gr] @ A + A[:, gr] @ B) > 0  # factors touching the fingers
-            touch[gr] = False
-            self._edges[gr, :N] |= touch
+            touch &= ~grip_bit
+            for p in bits_of[touch & ((1 << N) - 1)]:
+                edges[gr, p] = True
 
     # ------------------------------------------------------------------ the result
     def matrix(self, targets: Iterable[str] = (), carried: Iterable[str] = ()) -> np.ndarray:

@@ -40,7 +40,7 @@ from .scene import (
 )
 from .sim import KitchenSim
 from .skills.arm import ArmSpec
-from .skills.contact import GeomSet, contact_pairs, lowest_point, pads_touching
+from .skills.contact import GeomSet, contact_pairs, lowest_point, touched_by
 from .skills.controller import ArmController
 from .skills.drop import Drop
 from .skills.grasp import Grasp
@@ -231,9 +231,10 @@ class KitchenSkills:
     def held(self) -> str | None:
         """The object both pads touch ("butter", "meatball", "pot"), or None."""
         pairs = contact_pairs(self.sim.data)
-        for name in self.objects:
-            left, right = pads_touching(pairs, self.controller.pads, self.objects[name].geoms)
-            if left and right:
+        pads = self.controller.pads
+        left, right = touched_by(pairs, pads[0]), touched_by(pairs, pads[1])
+        for name, obj in self.objects.items():
+            if not left.isdisjoint(obj.geoms.members) and not right.isdisjoint(obj.geoms.members):
                 return name
         return None
 

@@ -300,19 +300,36 @@ class KitchenSim:
             callback()
 
     def _run(self, n: int, ramp: np.ndarray | None) -> None:
-        """`n` physics steps (with `ramp`, data.ctrl = ramp[i] before step i), facts and cooking."""
+        """`n` physics steps (with `ramp`, data.ctrl = ramp[i] before step i), facts and cooking.
+
+        The steps between two fact measurements run as `mj_step2`, then `mj_step` for each further
+        step (`mj_step1` then `mj_step2`: `mj_step1` reads no `ctrl`, so writing the next command
+        before it changes nothing), then `mj_step1` at the state reached: bit for bit the same as
+        `mj_step2` + `mj_step1` per step, in fewer calls; with the commands held, the middle steps are
+        one `mj_step(nstep)` call.
+        """
         m, d, k = self.model, self.data, self.fact_substeps
-        step1, step2 = mujoco.mj_step1, mujoco.mj_step2
+        step, step1, step2 = mujoco.mj_step, mujoco.mj_step1, mujoco.mj_step2
         woken = self._woken
         now = self._ctrl
         stale = False
         pending = self._pending
-        for i in range(n):
-            if ramp is not None:
+        i = 0
+        while i < n:
+            c = min(k - pending, n - i)  # physics steps up to the next measurement, or the call's end
+            if ramp is None:
+                step2(m, d)  # integrate from the state step1 prepared
+                if c > 1:
+                    step(m, d, c - 1)
+            else:
                 now[:] = ramp[i]
-            step2(m, d)  # integrate from the state step1 prepared
+                step2(m, d)
+                for j in range(i + 1, i + c):
+                    now[:] = ramp[j]
+                    step(m, d)
             step1(m, d)  # kinematics, collisions and constraints at the new state
-            pending += 1
+            i += c
+            pending += c
             if pending >= k:
                 if at_rest(self.cooking_state) and not woken():
                     # At rest and nothing of `cooking.WAKES` holds: `_advance` would only measure the

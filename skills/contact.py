@@ -1,4 +1,8 @@
-"""Contact queries on a simulation's `MjData`: which geoms touch, and whether the pads hold an object."""
+"""Contact queries on a simulation's `MjData`: which geoms touch, and whether the pads hold an object.
+
+The queries run every control step on a dozen contacts: they loop over the pairs as Python ints and
+test set membership, which costs less than NumPy's per-call overhead at that size.
+"""
 
 from __future__ import annotations
 
@@ -13,6 +17,7 @@ class GeomSet:
 
     def __init__(self, model: mujoco.MjModel, geoms: Iterable[int]):
         self.ids = tuple(sorted({int(g) for g in geoms}))
+        self.members = frozenset(self.ids)
         self.mask = np.zeros(model.ngeom, dtype=bool)
         self.mask[list(self.ids)] = True
 
@@ -31,29 +36,40 @@ def contact_pairs(data: mujoco.MjData) -> np.ndarray:
 
 def touching(pairs: np.ndarray, a: GeomSet, b: GeomSet) -> bool:
     """Whether any geom of `a` touches any geom of `b`."""
-    g1, g2 = pairs[:, 0], pairs[:, 1]
-    return bool(((a.mask[g1] & b.mask[g2]) | (a.mask[g2] & b.mask[g1])).any())
+    ia, ib = a.members, b.members
+    for g1, g2 in pairs.tolist():
+        if (g1 in ia and g2 in ib) or (g2 in ia and g1 in ib):
+            return True
+    return False
 
 
-def _other_hits(pairs: np.ndarray, a: GeomSet, exclude: GeomSet) -> tuple[np.ndarray, np.ndarray]:
-    """Per contact: (geom 1 is in `a` and geom 2 outside `a` and `exclude`, the same the other way)."""
-    g1, g2 = pairs[:, 0], pairs[:, 1]
-    other1 = ~a.mask[g1] & ~exclude.mask[g1]
-    other2 = ~a.mask[g2] & ~exclude.mask[g2]
-    return a.mask[g1] & other2, a.mask[g2] & other1
-
-
-def touching_other(pairs: np.ndarray, a: GeomSet, exclude: GeomSet) -> bool:
-    """Whether any geom of `a` touches a geom outside `a` and outside `exclude`."""
-    first, second = _other_hits(pairs, a, exclude)
-    return bool((first | second).any())
+def touched_by(pairs: np.ndarray, a: GeomSet) -> set[int]:
+    """The geoms that a geom of `a` touches (geoms of `a` included, where two of them touch)."""
+    ia = a.members
+    out = set()
+    for g1, g2 in pairs.tolist():
+        if g1 in ia:
+            out.add(g2)
+        if g2 in ia:
+            out.add(g1)
+    return out
 
 
 def others_touched(pairs: np.ndarray, a: GeomSet, exclude: GeomSet) -> list[int]:
     """The geoms outside `a` and `exclude` that a geom of `a` touches (sorted ids)."""
-    first, second = _other_hits(pairs, a, exclude)
-    hits = np.concatenate([pairs[first, 1], pairs[second, 0]])
-    return sorted({int(g) for g in hits})
+    ia, ex = a.members, exclude.members
+    hits = set()
+    for g1, g2 in pairs.tolist():
+        if g1 in ia and g2 not in ia and g2 not in ex:
+            hits.add(g2)
+        if g2 in ia and g1 not in ia and g1 not in ex:
+            hits.add(g1)
+    return sorted(hits)
+
+
+def touching_other(pairs: np.ndarray, a: GeomSet, exclude: GeomSet) -> bool:
+    """Whether any geom of `a` touches a geom outside `a` and outside `exclude`."""
+    return bool(others_touched(pairs, a, exclude))
 
 
 def pads_touching(pairs: np.ndarray, pads: tuple[GeomSet, GeomSet], obj: GeomSet) -> tuple[bool, bool]:
