@@ -10,8 +10,12 @@
   over the replay's: what everything that is not `mj_step` costs (IK, facts, cooking, the
   dependency tracker, observations, Python), on exactly the states the env visited.
 - Workers: n envs with random skills stepped in this process (DummyVecEnv) against the same envs
-  and actions in `WorkerVecEnv` worker processes (and SB3's SubprocVecEnv, one process per env);
-  wall-clock steps/s. These are the only wall-clock figures: they need the cores to be free.
+  and actions in `WorkerVecEnv` worker processes, `--workers` of them holding n / workers envs each,
+  and one process per env (and SB3's SubprocVecEnv); wall-clock steps/s. These are the only
+  wall-clock figures: they need the cores to be free. Beside them, the bound lock-step stepping puts
+  on each layout, from the CPU time of every env step of the in-process run (`lockstep_model`): a
+  vector step lasts as long as its slowest worker, so the spread of skill durations, not the
+  workers' overhead, caps the speed-up; one process per env lets the kernel even it out.
 - reset: `env.reset()` time, median and max over episodes.
 - KitchenLowLevel-v0: control steps/s with random actions and its env / physics-only ratio.
 
@@ -142,13 +146,28 @@ def _make_kitchen() -> gym.Env:
     return gym.make(KITCHEN)
 
 
-def vec_rate(kind: str, n_envs: int, steps: int, workers: int) -> float:
-    """Wall-clock skill steps/s of n_envs Kitchen-v0 envs with random skills."""
+class _Timed(gym.Wrapper):
+    """Records the thread CPU time of each `step` [s]."""
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        self.times: list[float] = []
+
+    def step(self, action):
+        t = clock()
+        out = self.env.step(action)
+        self.times.append(clock() - t)
+        return out
+
+
+def vec_rate(kind: str, n_envs: int, steps: int, workers: int) -> tuple[float, np.ndarray | None]:
+    """Wall-clock skill steps/s of n_envs Kitchen-v0 envs with random skills, and for "dummy" the
+    (steps, n_envs) CPU seconds of each env step."""
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     fns = [_make_kitchen] * n_envs
     if kind == "dummy":
-        venv = DummyVecEnv(fns)
+        venv = DummyVecEnv([lambda: _Timed(_make_kitchen())] * n_envs)
     elif kind == "subproc":
         venv = SubprocVecEnv(fns)
     else:
@@ -159,12 +178,41 @@ def vec_rate(kind: str, n_envs: int, steps: int, workers: int) -> float:
     venv.reset()
     rng = np.random.default_rng(0)
     venv.step(rng.integers(9, size=n_envs))  # warm
+    times = None
+    if kind == "dummy":
+        for env in venv.envs:
+            env.times.clear()
     t = time.perf_counter()
     for _ in range(steps):
         venv.step(rng.integers(9, size=n_envs))
     elapsed = time.perf_counter() - t
+    if kind == "dummy":
+        times = np.array([env.times for env in venv.envs]).T
     venv.close()
-    return n_envs * steps / elapsed
+    return n_envs * steps / elapsed, times
+
+
+def _shared_makespan(d: np.ndarray, cores: int) -> float:
+    """Time to finish jobs `d` [s] sharing `cores` cores equally (the kernel's fair share), each job on
+    at most one core at a time."""
+    left, t, done = np.sort(d), 0.0, 0.0
+    for k, size in enumerate(left):
+        t += (size - done) / min(1.0, cores / (len(left) - k))
+        done = size
+    return t
+
+
+def lockstep_model(times: np.ndarray, workers: int, cores: int) -> tuple[float, float]:
+    """Speed-ups over one process that lock-step stepping of these env-step times (steps, n_envs) [s]
+    allows on `cores` idle cores: (`workers` processes holding n_envs / workers envs each, as
+    WorkerVecEnv groups them; one process per env, the kernel sharing the cores). Pipes and pickling
+    not counted."""
+    n = times.shape[1]
+    groups = [list(range(w * n // workers, (w + 1) * n // workers)) for w in range(workers)]
+    fixed = sum(max(row[g].sum() for g in groups) for row in times)
+    shared = sum(_shared_makespan(row, cores) for row in times)
+    total = float(times.sum())
+    return total / fixed, total / shared
 
 
 def main() -> None:
@@ -201,18 +249,27 @@ def main() -> None:
         f"Kitchen-v0 reset: {np.median(r) * 1e3:.2f} ms median, {r.max() * 1e3:.2f} ms max ({len(r)} resets)"
     )
 
-    one = vec_rate("dummy", args.envs, args.vec_steps, 1)
+    one, times = vec_rate("dummy", args.envs, args.vec_steps, 1)
+    assert times is not None
+    line = f"Kitchen-v0, {args.envs} envs, random skills, wall clock: 1 process {one:7.1f} skill steps/s"
     try:
-        many = vec_rate("workers", args.envs, args.vec_steps, args.workers)
+        many, _ = vec_rate("workers", args.envs, args.vec_steps, args.workers)
+        each, _ = vec_rate("workers", args.envs, args.vec_steps, args.envs)
     except ImportError:  # a build without WorkerVecEnv
-        print(f"Kitchen-v0, {args.envs} envs, random skills, wall clock: 1 process {one:7.1f} skill steps/s")
+        print(line)
     else:
         print(
-            f"Kitchen-v0, {args.envs} envs, random skills, wall clock: 1 process {one:7.1f} skill steps/s; "
-            f"{args.workers} workers (WorkerVecEnv) {many:7.1f} ({many / one:.2f}x)"
+            f"{line}; WorkerVecEnv {args.workers} workers x {args.envs // args.workers} envs {many:7.1f} "
+            f"({many / one:.2f}x); {args.envs} workers x 1 env {each:7.1f} ({each / one:.2f}x)"
         )
+    fixed, shared = lockstep_model(times, args.workers, args.workers)
+    print(
+        f"  lock-step bound on {args.workers} idle cores from these envs' step times (cv "
+        f"{times.std() / times.mean():.2f}): {args.workers} workers x {args.envs // args.workers} envs "
+        f"{fixed:.2f}x; one process per env {shared:.2f}x"
+    )
     if not args.no_subproc:
-        sub = vec_rate("subproc", args.workers, args.vec_steps * args.envs // args.workers, 1)
+        sub, _ = vec_rate("subproc", args.workers, args.vec_steps * args.envs // args.workers, 1)
         print(
             f"  SB3 SubprocVecEnv, {args.workers} envs in {args.workers} processes: {sub:7.1f} ({sub / one:.2f}x)"
         )
