@@ -197,7 +197,10 @@ class DependencyTracker:
                 moved.append(True)
                 continue
             # rotation angle between consecutive orientations, from the trace of R_prev^T R
-            tr = sum(a * b for a, b in zip(pr, r))
+            tr = (
+                pr[0] * r[0] + pr[1] * r[1] + pr[2] * r[2] + pr[3] * r[3] + pr[4] * r[4]
+                + pr[5] * r[5] + pr[6] * r[6] + pr[7] * r[7] + pr[8] * r[8]
+            )  # fmt: skip
             moved.append(math.acos(min(max((tr - 1.0) / 2.0, -1.0), 1.0)) > turn)
         rate = SCALAR_RATE * dt
         moved[self._gripper] = abs(sc[0] - psc[0]) > rate
