@@ -203,10 +203,12 @@ class ArmIK:
         self._reach_dt = -1.0
         self._reach = self._neg_reach = np.zeros(self._n)
 
-    _LIVE = ("_jac_pos", "_jac_rot", "_site_xmat", "_site_xpos", "_qpos")
+    _LIVE = ("_jac_pos", "_jac_rot", "_site_xmat", "_site_xpos", "_qpos", "_fromto_1", "_fromto_2")
 
     def _bind_views(self) -> None:
         self._jac_pos, self._jac_rot = self._jac[:3], self._jac[3:]
+        if self.collision_limit is not None:
+            self._fromto_1, self._fromto_2 = self._fromto[:3], self._fromto[3:]
         d = self.cfg.data
         self._site_xmat = d.site_xmat[self._site_id]  # views, valid for the data's lifetime
         self._site_xpos = d.site_xpos[self._site_id]
@@ -234,6 +236,12 @@ class ArmIK:
         self._pair_bodies = [(int(m.geom_bodyid[a]), int(m.geom_bodyid[b])) for a, b in self._pairs]
         self._pair_static = [int(m.body_weldid[b2]) == 0 for _, b2 in self._pair_bodies]
         self._fromto = np.zeros(6)
+        self._collision_consts = (
+            float(lim.collision_detection_distance),
+            float(lim.minimum_distance_from_collisions),
+            float(lim.gain),
+            float(lim.bound_relaxation),
+        )
         self._normal = np.zeros(3)
         self._jac1 = np.zeros((3, m.nv))
         self._jac2 = np.zeros((3, m.nv))
@@ -286,29 +294,33 @@ class ArmIK:
     def _collision_rows(self, candidates: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """mink `CollisionAvoidanceLimit.compute_qp_inequalities`'s active rows for the candidate
         pairs: (G (k, nv), h (k,)), in pair order."""
-        lim, m, d = self.collision_limit, self.model, self.cfg.data
-        assert lim is not None
-        distmax, min_dist = lim.collision_detection_distance, lim.minimum_distance_from_collisions
-        gain, relax = lim.gain, lim.bound_relaxation
+        m, d = self.model, self.cfg.data
+        distmax, min_dist, gain, relax = self._collision_consts
         fromto, normal, jac1, jac2 = self._fromto, self._normal, self._jac1, self._jac2
+        p1, p2 = self._fromto_1, self._fromto_2  # views: the witness points on geoms 1 and 2
         rows, h = [], []
         for idx in candidates.tolist():
             g1, g2 = self._pairs[idx]
             dist = mujoco.mj_geomDistance(m, d, g1, g2, distmax, fromto)
             if abs(dist - distmax) < 1e-12:
                 continue
-            normal[:] = fromto[3:] - fromto[:3]
+            np.subtract(p2, p1, out=normal)
             mujoco.mju_normalize3(normal)
             b1, b2 = self._pair_bodies[idx]
-            mujoco.mj_jac(m, d, jac1, None, fromto[:3], b1)
+            mujoco.mj_jac(m, d, jac1, None, p1, b1)
+            # mink's row is -(normal @ (J2 - J1)), negated once more when dist >= 0 (negation is exact).
             if self._pair_static[idx]:  # geom 2 is welded to the world: its Jacobian is zero
-                row = -(normal @ jac1)
+                row = normal @ jac1
+                if dist < 0:
+                    row = -row
             else:
-                mujoco.mj_jac(m, d, jac2, None, fromto[3:], b2)
+                mujoco.mj_jac(m, d, jac2, None, p2, b2)
                 jac2 -= jac1
                 row = normal @ jac2
+                if dist >= 0:
+                    row = -row
             h.append(gain * (dist - min_dist) / dt + relax if dist > min_dist else relax)
-            rows.append(-row if dist >= 0 else row)
+            rows.append(row)
         if not rows:
             return self._no_rows, self._no_h
         return np.array(rows), np.array(h)
