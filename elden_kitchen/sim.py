@@ -28,12 +28,23 @@ import math
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from functools import cache
 
 import mujoco
 import numpy as np
 
 from .appearance import burner_emission, burner_rgba, butter_rgba, meatball_rgba
-from .cooking import WAKES, CookingParams, Facts, KitchenState, at_rest, idle, initial_state, transition
+from .cooking import (
+    WAKES,
+    CookingParams,
+    Facts,
+    KitchenState,
+    MeatballStatus,
+    at_rest,
+    idle,
+    initial_state,
+    transition,
+)
 from .errors import ConfigError, InvalidNameError, PhysicsError
 from .layout import Layout, LayoutParams, apply_layout, sample_layout
 from .physics import POT_MAX_TILT as POT_MAX_TILT  # re-exported: the old import paths
@@ -73,6 +84,18 @@ _BAD_WARNINGS = {
 # when its level changes, which spares the per-call cost while the heat creeps toward 1. Progress 1 (and
 # 0) is exact.
 _COLOUR_LEVELS = 512
+
+
+@cache  # at most 5 x (levels + 1) entries
+def _level_colour(part: str, level: int, status: int = 0) -> tuple[np.ndarray, float]:
+    """The colour (and, for the burner, the emission) of a part at a progress level: computed once
+    per level, as the heat and the melt creep up one level after another."""
+    t = level / _COLOUR_LEVELS
+    if part == "burner":
+        return burner_rgba(t), burner_emission(t)
+    if part == "butter":
+        return butter_rgba(t), 0.0
+    return meatball_rgba(t, MeatballStatus(status)), 0.0
 
 
 def _colour_key(state: KitchenState) -> tuple[int, int, int, int]:
@@ -488,17 +511,17 @@ class KitchenSim:
         shown = self._shown
         if key == shown:
             return
-        m, ids, n = self.model, self.ids, _COLOUR_LEVELS
+        m, ids = self.model, self.ids
         if shown is None or key[0] != shown[0]:
-            rgba = burner_rgba(key[0] / n)
+            rgba, emission = _level_colour("burner", key[0])
             m.geom_rgba[ids.burner_geom] = rgba
             if self._burner_mat >= 0:
                 m.mat_rgba[self._burner_mat] = rgba
-                m.mat_emission[self._burner_mat] = burner_emission(key[0] / n)
+                m.mat_emission[self._burner_mat] = emission
         if shown is None or key[1] != shown[1]:
-            m.geom_rgba[ids.butter_geom] = butter_rgba(key[1] / n)
+            m.geom_rgba[ids.butter_geom] = _level_colour("butter", key[1])[0]
         if shown is None or key[2:] != shown[2:]:
-            m.geom_rgba[ids.meatball_geom] = meatball_rgba(key[2] / n, state.meatball_status)
+            m.geom_rgba[ids.meatball_geom] = _level_colour("meatball", key[2], key[3])[0]
         self._shown = key
 
     def _check_warnings(self) -> None:
