@@ -41,7 +41,7 @@ def butter_rgba(melt: float) -> np.ndarray:
     return _lerp(BUTTER_SOLID, BUTTER_MELTED, melt)
 
 
-def meatball_rgba(cook: float, status: MeatballStatus) -> np.ndarray:
+def meatball_rgba(cook: float, status: MeatballStatus | int) -> np.ndarray:
     """(4,) meatball colour: raw pink browning with cook progress [1]; charred when overcooked."""
     if MeatballStatus(status) == MeatballStatus.OVERCOOKED:
         return np.asarray(MEATBALL_CHARRED, np.float32)

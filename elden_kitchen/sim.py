@@ -34,17 +34,7 @@ import mujoco
 import numpy as np
 
 from .appearance import burner_emission, burner_rgba, butter_rgba, meatball_rgba
-from .cooking import (
-    WAKES,
-    CookingParams,
-    Facts,
-    KitchenState,
-    MeatballStatus,
-    at_rest,
-    idle,
-    initial_state,
-    transition,
-)
+from .cooking import WAKES, CookingParams, Facts, KitchenState, at_rest, idle, initial_state, transition
 from .errors import ConfigError, InvalidNameError, PhysicsError
 from .layout import Layout, LayoutParams, apply_layout, sample_layout
 from .physics import POT_MAX_TILT as POT_MAX_TILT  # re-exported: the old import paths
@@ -95,7 +85,7 @@ def _level_colour(part: str, level: int, status: int = 0) -> tuple[np.ndarray, f
         return burner_rgba(t), burner_emission(t)
     if part == "butter":
         return butter_rgba(t), 0.0
-    return meatball_rgba(t, MeatballStatus(status)), 0.0
+    return meatball_rgba(t, status), 0.0
 
 
 def _colour_key(state: KitchenState) -> tuple[int, int, int, int]:
