@@ -161,6 +161,13 @@ class DynamicsConfig:
     mixup_alpha: float = field(
         default=0.0, metadata={"help": "mixup Beta(alpha, alpha) parameter; 0 turns mixup off"}
     )
+    mixup_anchor: bool = field(
+        default=False,
+        metadata={
+            "help": "fold mixup's lam to max(lam, 1 - lam), so each mixed sample is mostly its own "
+            "(the same distribution of mixed points; `training.mixup`)"
+        },
+    )
     categorical_output: Literal["log_prob", "sqrt_prob", "prob"] = field(
         default="log_prob",
         metadata={"help": "what a categorical child's score differentiates: log p, 2 sqrt(p) or p"},

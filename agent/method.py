@@ -102,6 +102,13 @@ class Elden(DetectionMethod):
     mixup (when config.mixup_alpha > 0) and the annealed penalty lambda * sum |d p / d s|."""
 
     name = "elden"
+    record_sample_nll: bool = False
+    """When set, each `loss` call leaves `sample_nll`: every sample's own NLL (E, B, N) under the
+    weights before the step, from the step's own forward (detached). Unmixed, it is exactly the
+    training NLL; under mixup it is the sample's own targets at its mixed input, which with
+    `config.mixup_anchor` is at least half the sample itself. The prioritized replay of an
+    exploration run reads it instead of a second forward (`DynamicsLearner.update`)."""
+    sample_nll: Tensor | None = None
 
     @property
     def threshold(self) -> float:
@@ -117,17 +124,24 @@ class Elden(DetectionMethod):
         pen: Tensor | float = 0.0
         pb = cfg.penalty_batch
         shared = lam > 0 and cfg.mixup_alpha == 0 and (pb == 0 or pb >= x.shape[1])
+        mixed = False
         if shared:  # one forward serves both terms
             pen, raw = jacobian_penalty(self.model, x, ctx.gen)
             nll = self.model.nll(raw, targets)
         else:
             if cfg.mixup_alpha > 0:
-                xm, tm = mixup(x, targets, cfg.mixup_alpha, ctx.rng)
-                nll = self.model.nll(self.model(xm).raw, tm)
+                xm, tm = mixup(x, targets, cfg.mixup_alpha, ctx.rng, anchor=cfg.mixup_anchor)
+                raw = self.model(xm).raw
+                nll = self.model.nll(raw, tm)
+                mixed = True
             else:
-                nll = self.model.nll(self.model(x).raw, targets)
+                raw = self.model(x).raw
+                nll = self.model.nll(raw, targets)
             if lam > 0:  # batches are random, so the first pb samples are a random subset
                 pen, _ = jacobian_penalty(self.model, x[:, :pb] if pb else x, ctx.gen)
+        if self.record_sample_nll:
+            with torch.no_grad():
+                self.sample_nll = self.model.nll(raw.detach(), targets) if mixed else nll.detach()
         total = nll_total(nll)
         loss = total + lam * pen
         e = cfg.ensemble_size

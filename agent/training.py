@@ -73,10 +73,20 @@ class Trainable(Protocol):
     def parameters(self) -> Any: ...
 
 
-def mixup(x: Tensor, targets: Targets, alpha: float, rng: np.random.Generator) -> tuple[Tensor, Targets]:
-    """Mix each sample with a partner from the same member's batch: lam ~ Beta(alpha, alpha)."""
+def mixup(
+    x: Tensor, targets: Targets, alpha: float, rng: np.random.Generator, anchor: bool = False
+) -> tuple[Tensor, Targets]:
+    """Mix each sample with a partner from the same member's batch: lam ~ Beta(alpha, alpha).
+
+    With `anchor`, lam is folded to max(lam, 1 - lam) (as MixMatch does), so mixed sample i is at
+    least half sample i: the mixed points have the same distribution (a symmetric Beta, a random
+    partner), and each sample's own targets at its mixed input tell how hard it is (the replay's
+    priorities, `Elden.sample_nll`). The random draws are the same either way."""
     e, b = x.shape[:2]
-    lam = torch.as_tensor(rng.beta(alpha, alpha, (e, b)), dtype=x.dtype, device=x.device)
+    lam_np = rng.beta(alpha, alpha, (e, b))
+    if anchor:
+        lam_np = np.maximum(lam_np, 1.0 - lam_np)
+    lam = torch.as_tensor(lam_np, dtype=x.dtype, device=x.device)
     perm = torch.as_tensor(np.argsort(rng.random((e, b)), axis=1), device=x.device)
 
     def mix(t: Tensor) -> Tensor:
@@ -146,7 +156,13 @@ class Trainer:
         if self.n_batches < 0:
             raise AgentConfigError(f"n_batches must be >= 0, got {self.n_batches}")
         self.params = [p for p in method.parameters() if p.requires_grad]
-        self.opt = torch.optim.Adam(self.params, lr=cfg.lr)
+        # The fused kernel: one pass over all weights instead of a dozen foreach ops (the same
+        # update; ~2.5x cheaper on the small ensembles here, ~5 % of an exploration update).
+        fused = all(
+            p.device.type in ("cpu", "cuda") and p.dtype in (torch.float32, torch.float64)
+            for p in self.params
+        )
+        self.opt = torch.optim.Adam(self.params, lr=cfg.lr, fused=fused or None)
         self.rng = np.random.default_rng(seed)
         self.gen = torch.Generator().manual_seed(seed)
         self.log = TrainLog()

@@ -3,6 +3,7 @@ new data enters at the maximum; a rare event in one factor is replayed for that 
 
 import numpy as np
 import pytest
+import torch
 
 from elden_kitchen.agent.errors import AgentConfigError
 from elden_kitchen.agent.explore.replay import PrioritizedReplay, SumTrees
@@ -118,3 +119,73 @@ def test_sum_trees_update_and_sample_each_tree_on_its_own():
     assert set(np.unique(draws[2])) == {4, 5}  # zero-priority slots are never drawn
     assert np.mean(draws[2] == 5) == pytest.approx(0.75, abs=0.01)
     assert np.mean(draws[0] == 0) == pytest.approx(5 / 9, abs=0.01) and not (draws[0] == 1).any()
+
+
+def _rare_event_learner(per_priority: str, n: int = 600, rare: int = 417):
+    """An online learner on an all-categorical world (so it trains with mixup) where factor "b"
+    follows a rule except at one transition, and factors "a", "c" follow theirs everywhere."""
+    from elden_kitchen.agent.explore.config import TrainConfig
+    from elden_kitchen.agent.explore.learner import DynamicsLearner
+
+    def cat(name, k):
+        return {"name": name, "variables": [{"name": "v", "size": 1, "kind": "categorical", "n_classes": k}]}
+
+    spec = {"factors": [cat("a", 4), cat("b", 3), cat("c", 2)], "action_n": 3}
+    cfg = TrainConfig(
+        env="none", method="elden", ensemble=2, dyn_width=16, dyn_batch=32, warmup_steps=n,
+        pretrain_updates=0, mixup_alpha=0.1, per_priority=per_priority, seed=0, dyn_lr=3e-3,
+    )  # fmt: skip
+    learner = DynamicsLearner(spec, cfg)
+    assert learner.model.config.mixup_alpha == 0.1  # all categorical: mixup is on
+    rng = np.random.default_rng(0)
+    obs = np.stack([rng.integers(0, 4, n), rng.integers(0, 3, n), rng.integers(0, 2, n)], 1).astype(
+        np.float32
+    )
+    act = rng.integers(0, 3, n)
+    nxt = obs.copy()
+    nxt[:, 0] = (obs[:, 0] + act) % 4  # a moves by the action
+    nxt[:, 2] = 1 - obs[:, 2]  # c flips
+    nxt[rare, 1] = (obs[rare, 1] + 1) % 3  # b never changes, except here
+    learner.add(obs, act, nxt)
+    return learner
+
+
+@pytest.mark.parametrize("per_priority", ["step", "after"])
+def test_priorities_single_out_a_rare_transition_under_mixup(per_priority):
+    """Priorities from the update's own forward on mixup'd batches (`per_priority="step"`, each
+    sample's own targets at its anchored mixed input: no second forward) single out the one
+    transition that breaks factor b's rule for b's trees, as the second forward's do ("after")."""
+    torch.set_num_threads(1)
+    learner = _rare_event_learner(per_priority)
+    learner.update(120)
+    n, rare = 600, 417
+    for e in range(2):
+        p_b = learner.replay.probabilities(e, 1)
+        assert p_b[rare] > 5 / n  # b's network sees it far more often than uniform draws would
+        assert (p_b > p_b[rare]).sum() <= 3  # among the few hardest for b of 600
+        for j in (0, 2):  # the transition is ordinary for the other factors
+            assert learner.replay.probabilities(e, j)[rare] < 3 / n
+
+
+def test_priorities_from_the_update_forward_agree_with_a_second_forward():
+    """The losses behind both priority schemes rank one batch's samples alike (per member and
+    factor, Spearman's rho), and the training step's own losses need no second forward."""
+    torch.set_num_threads(1)
+    learner = _rare_event_learner("step")
+    learner.update(60)
+    m, method = learner.model, learner.method
+    idx = learner.replay.sample(32)
+    x, targets = learner.batch(idx)
+    method.train()
+    learner.trainer.step(x, targets)
+    own = method.sample_nll.transpose(1, 2).numpy()  # (E, N, B): before the step, at mixed inputs
+    with torch.no_grad():
+        fresh = m.nll(m(x).raw, targets).transpose(1, 2).numpy()  # after the step, unmixed
+    method.eval()
+
+    def ranks(a):
+        return np.argsort(np.argsort(a, -1), -1)
+
+    ra, rb = ranks(own), ranks(fresh)
+    rho = 1 - 6 * ((ra - rb) ** 2).sum(-1) / (32 * (32**2 - 1))
+    assert np.median(rho) > 0.6, rho

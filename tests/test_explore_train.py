@@ -205,6 +205,25 @@ def test_resume_with_a_different_config_names_the_differences(tmp_path, capsys):
     assert "lr: checkpoint 0.0001, given 0.001" in err
 
 
+def test_a_checkpoint_from_before_a_field_existed_resumes_only_with_the_old_behaviour(tmp_path, capsys):
+    """A config saved before `per_priority` existed reads back as the behaviour it ran with
+    ("after"), so resuming it with today's default ("step") names the difference instead of
+    silently changing how the run trains; passing the old value resumes it."""
+    from elden_kitchen.agent.explore.checkpoint import save_checkpoint
+    from elden_kitchen.agent.explore.config import TrainConfig
+
+    out = tmp_path / "run"
+    assert train(out, "--steps", "32", method="none") == 0
+    payload = load_checkpoint(out)
+    del payload["config"]["per_priority"]
+    payload.pop("format"), payload.pop("version")
+    save_checkpoint(out / "checkpoint.pt", payload)
+    assert TrainConfig.from_dict(load_checkpoint(out)["config"]).per_priority == "after"
+    assert train(out, "--steps", "64", "--resume", method="none") == 2
+    assert "per_priority: checkpoint 'after', given 'step'" in capsys.readouterr().err
+    assert train(out, "--steps", "64", "--resume", "--per-priority", "after", method="none") == 0
+
+
 class _UnpicklableThawing:
     """Thawing with a lock attribute, like an env that holds a renderer: its objects cannot be pickled."""
 

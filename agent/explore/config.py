@@ -16,6 +16,7 @@ metadata. Defaults follow the seed's Table 4 where they fit a 2-core CPU; where 
 | `graph_score` | `probe:1:top2`: one random-sign projection per output, the 2 likeliest classes of each categorical output | the exact input Jacobian | one backward instead of one per output slot; the same Thawing detection ROC AUC on the same model (0.775 vs 0.777, docs/results); `jacobian` stays selectable |
 | `reward_at` | `rollout`: the whole rollout scored in one batch at its end, added to SB3's rollout buffer | every step | per-call overhead dominates a score at 8 transitions: the reward's cost per step falls ~2.5x (`benchmarks/train_step.py`) |
 | `dyn_penalty_every` | 4: the partial-derivative penalty on every 4th update, weighted 4x | every update | the same expected gradient for a quarter of the double backwards |
+| `per_priority` | `step`: each sample's own NLL in the update's forward (the weights before the step, as PER takes the errors its update computes); with mixup, mixup's lam folded to max(lam, 1 - lam) so each mixed sample is at least half its own, and its own targets there give its loss | a second forward after the step (`after`, selectable; runs saved before the field resume only with it) | the second forward was ~20 % of an update; on a rare-event test both single out the rare transition (`tests/test_explore_replay.py`) |
 | `intrinsic_centre` | on | off | success ends the episode; an uncentred bonus above 1 - gamma per step makes success the worse choice (`rewards.RunningCentre`) |
 
 Everything else is Table 4 (lr 1e-4, batch 32, clip 0.1, tanh [128, 128], GAE 0.98, intrinsic
@@ -43,6 +44,11 @@ METHODS: tuple[str, ...] = typing.get_args(Method)
 # moves the end of the partial-derivative penalty's annealing window (it is a fraction of the run's
 # dynamics updates), so only an unchanged budget resumes bit for bit.
 RESUMABLE_CHANGES = frozenset({"steps", "progress", "resume", "out", "workers"})
+
+
+# Fields added after runs were first saved, with the value that reproduces a run saved before them
+# (a config.json or checkpoint without the field); their defaults may differ.
+ADDED_FIELDS: dict[str, Any] = {"per_priority": "after"}
 
 
 def _help(text: str, **extra: Any) -> dict[str, Any]:
@@ -194,6 +200,14 @@ class TrainConfig:
     )
     cai_epsilon: float = field(default=0.1, metadata=_help("pCMI threshold for an edge (cai) [nats]"))
     per_alpha: float = field(default=0.5, metadata=_help("prioritized replay exponent (0: uniform)"))
+    per_priority: Literal["step", "after"] = field(
+        default="step",
+        metadata=_help(
+            "the losses the replay's priorities come from: step (each sample's own NLL in the update's "
+            "forward, before the step: no second forward; with mixup, at its mixed input, which is then "
+            "at least half its own) or after (a second forward of the unmixed batch after the step)"
+        ),
+    )
     replay_capacity: int = field(default=100_000, metadata=_help("dynamics replay size [transitions]"))
 
     def __post_init__(self) -> None:
@@ -219,6 +233,8 @@ class TrainConfig:
             raise AgentConfigError(f"reward_at must be 'step' or 'rollout', got {self.reward_at!r}")
         if self.train_at not in ("step", "rollout"):
             raise AgentConfigError(f"train_at must be 'step' or 'rollout', got {self.train_at!r}")
+        if self.per_priority not in ("step", "after"):
+            raise AgentConfigError(f"per_priority must be 'step' or 'after', got {self.per_priority!r}")
         for name in ("steps", "checkpoint_every", "n_envs", "workers", "n_steps", "batch_size", "n_epochs",
                      "updates_per_step", "update_every", "dyn_batch", "dyn_penalty_every", "ensemble",
                      "dyn_width", "replay_capacity"):  # fmt: skip
@@ -305,7 +321,10 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
-        return config_from_dict(cls, d, ("net_arch",))
+        """From `to_dict()`; a field added since `d` was saved takes the value that reproduces the run
+        it describes (`ADDED_FIELDS`), so resuming an older run with today's defaults names the
+        difference instead of silently changing it."""
+        return config_from_dict(cls, {**ADDED_FIELDS, **d}, ("net_arch",))
 
     def differences(self, other: TrainConfig, ignore: frozenset[str] = RESUMABLE_CHANGES) -> dict[str, Any]:
         """{field: (self's value, other's value)} for the fields that differ, except `ignore`d ones."""

@@ -68,6 +68,7 @@ def dynamics_config(spec: SpecView, config: TrainConfig, n_batches: int) -> Dyna
         lam=config.dyn_lam,
         penalty_every=config.dyn_penalty_every,
         mixup_alpha=config.mixup_alpha if categorical else 0.0,
+        mixup_anchor=config.per_priority == "step",
         epsilon=config.epsilon,
         categorical_output=config.categorical_output,
         **score_variant(config.graph_score),
@@ -96,6 +97,8 @@ class DynamicsLearner:
             self.method = PCMI(spec, dyn, BaselineConfig(pcmi_epsilon=config.cai_epsilon), seed=config.seed)
         else:
             self.method = Elden(spec, dyn, seed=config.seed)
+            self.method.record_sample_nll = config.per_priority == "step"
+        self._step_nll = isinstance(self.method, Elden) and self.method.record_sample_nll
         self.method.eval()
         self.model = self.method.model
         self.trainer = Trainer(self.method, seed=config.seed, n_batches=self.n_batches)
@@ -185,7 +188,10 @@ class DynamicsLearner:
 
     def update(self, n: int) -> None:
         """n updates, each (member, factor) network on its own prioritized batch; then those
-        batches' priorities from each factor's own NLL."""
+        batches' priorities from each factor's own NLL: with `per_priority="step"` the NLL of the
+        update's own forward (the weights before the step, as PER takes the errors its update
+        computes; `Elden.sample_nll`), with `"after"` a second forward after the step (the pCMI
+        model, whose training forward drops a token, always takes the second forward)."""
         if not self.started or n <= 0:
             return
         t0 = time.perf_counter()
@@ -196,8 +202,12 @@ class DynamicsLearner:
             idx = self.replay.sample(b)  # (E, N, B)
             x, targets = self.batch(idx)
             stats = self.trainer.step(x, targets)
-            with torch.no_grad():
-                nll = m.nll(m(x).raw, targets)  # (E, B, N): factor j's NLL on batch j
+            if self._step_nll:
+                nll = cast(Elden, self.method).sample_nll  # (E, B, N): factor j's NLL on batch j
+                assert nll is not None
+            else:
+                with torch.no_grad():
+                    nll = m.nll(m(x).raw, targets)
             self.replay.update(idx, nll.transpose(1, 2).cpu().double().numpy())
             if stats is not None:
                 self._loss_sum += float(nll.sum(-1).mean())

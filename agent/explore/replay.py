@@ -8,7 +8,8 @@ not drowned by the other factors' errors as one summed loss per member was (scie
 kitchen priorities 0.61/0.82/1.00 at the 10/50/90 % quantiles, i.e. near-uniform sampling).
 
 Sampling is proportional to the stored priority p = clip((loss / scale)^alpha, min_priority,
-1 / min_priority): loss is the factor's own per-sample negative log-likelihood [nats] (raw, not
+1 / min_priority): loss is the factor's own per-sample negative log-likelihood [nats] (from the
+update's own forward or a second one, `TrainConfig.per_priority`; raw, not
 squashed by 1 - e^-x, which saturated), scale the running mean of that tree's batch losses, so a
 priority says "this many times harder than typical" while the model's loss falls; alpha is the
 seed's "level of prioritization" (0.5; 0 is uniform). New transitions enter at the tree's largest
