@@ -4,16 +4,17 @@
     python benchmarks/dyn_throughput.py --groups kitchen-detection --steps 4 --repeats 3
     python benchmarks/dyn_throughput.py --profile kitchen-detection   # one step, by part
 
-Groups, each against its own first row (today's configuration):
+Groups, each against its own first row (today's configuration; `exploration` per env):
 - `kitchen-detection`: eval-detection's Kitchen-v0 model (Table 2 Kitchen, width 128), then the
   levers: the penalty every 4th step (`penalty_every`), a fused Adam, the CPU preset (width 32,
   `DynamicsConfig.kitchen_cpu()`), two torch threads;
 - `grid-detection`: the Thawing-v0 model (Table 2 grid column, width 64, mixup), the same levers and
   `DynamicsConfig.grid_cpu()`;
-- `exploration`: an exploration run's `DynamicsLearner.update` on Kitchen-v0 (width 32, per-channel
-  prioritized batches and the priority forward included): batch 32 (today), the penalty every 4th
-  update, 4x larger batches (4x fewer updates at the same sample count), float32 matmul precision
-  `medium`.
+- `exploration`: an exploration run's `DynamicsLearner.update` on Kitchen-v0 and Thawing-v0 (width
+  32, per-channel prioritized batches and the replay's priorities included): session 3's update (the
+  penalty every update, a second forward for the priorities, foreach Adam), session 4's (the penalty
+  every 4th update), today's (priorities from the update's own forward, fused Adam), and today's with
+  4x larger batches (4x fewer updates at the same sample count).
 
 Every row trains on the same random transitions of the env's own factor spec (`synthetic.
 random_transitions`, so cost, not fit, is measured) from the same initial weights, with the penalty on
@@ -67,6 +68,7 @@ class Row:
     threads: int = 1
     precision: str = "highest"
     times: list[float] = field(default_factory=list)
+    head: bool = False  # the rows after it, to the next head, are ratios to it (else to the group's first)
 
 
 def fitted_trainer(spec: SpecView, cfg: DynamicsConfig, n: int) -> tuple[Elden, EncodedData, Trainer]:
@@ -103,17 +105,33 @@ def detection_row(
     return Row(label, run, e * b, steps, threads)
 
 
-def exploration_row(label: str, env_id: str, steps: int, batch: int = 32, penalty_every: int = 1) -> Row:
+def exploration_row(
+    label: str,
+    env_id: str,
+    steps: int,
+    batch: int = 32,
+    penalty_every: int = 1,
+    per_priority: str = "step",
+    fused_adam: bool = True,
+) -> Row:
     from elden_kitchen.agent.explore.config import TrainConfig
     from elden_kitchen.agent.explore.learner import DynamicsLearner
 
     spec = env_spec(env_id)
-    cfg = TrainConfig(env=env_id, method="elden", warmup_steps=2048, pretrain_updates=0, dyn_batch=batch)
+    cfg = TrainConfig(
+        env=env_id, method="elden", warmup_steps=2048, pretrain_updates=0, dyn_batch=batch,
+        per_priority=per_priority,  # type: ignore[arg-type]
+    )  # fmt: skip
     learner = DynamicsLearner(spec, cfg)
     learner.method.config = learner.method.config.replace(penalty_every=penalty_every, lam_anneal=(0.0, 0.0))
+    if not fused_adam:  # torch's default (foreach) Adam, as before the Trainer used the fused one
+        tr = learner.trainer
+        tr.opt = torch.optim.Adam(tr.params, lr=tr.config.lr, fused=False)
     obs, act, nxt = random_transitions(spec, 2048, noise=0.05, seed=0)
     learner.add(obs, act, nxt)
-    return Row(label, lambda: learner.update(steps), cfg.ensemble * batch, steps)
+    return Row(
+        label, lambda: learner.update(steps), cfg.ensemble * batch, steps, head=not label.startswith(" ")
+    )
 
 
 def build(group: str, steps: int) -> list[Row]:
@@ -141,18 +159,25 @@ def build(group: str, steps: int) -> list[Row]:
             detection_row("grid_cpu(): width 32, penalty every 4th", spec, DynamicsConfig.grid_cpu(), steps),
         ]
     if group == "exploration":
-        env = "elden_kitchen/Kitchen-v0"
-        rows = [
-            exploration_row("Kitchen-v0 learner, width 32, batch 32 (today)", env, steps),
-            exploration_row("  penalty every 4th update", env, steps, penalty_every=4),
-            exploration_row("  batch 128, 4x fewer updates", env, max(1, steps // 4), batch=128),
-            exploration_row(
-                "  batch 128, 4x fewer updates, penalty every 4th", env, max(1, steps // 4), 128, 4
-            ),
-        ]
-        medium = exploration_row("  float32 matmul precision 'medium'", env, steps)
-        medium.precision = "medium"
-        rows.append(medium)
+        rows = []
+        for env in ("elden_kitchen/Kitchen-v0", "elden_kitchen/Thawing-v0"):
+            name = env.split("/")[1]
+            rows += [
+                exploration_row(
+                    f"{name} learner, width 32, batch 32 (session 3)", env, steps, per_priority="after",
+                    fused_adam=False,
+                ),
+                exploration_row(
+                    "  penalty every 4th update (session 4)", env, steps, penalty_every=4,
+                    per_priority="after", fused_adam=False,
+                ),
+                exploration_row(
+                    "  + priorities from the update's forward, fused Adam (today)", env, steps, penalty_every=4
+                ),
+                exploration_row(
+                    "  today, batch 128, 4x fewer updates", env, max(1, steps // 4), batch=128, penalty_every=4
+                ),
+            ]  # fmt: skip
         return rows
     raise SystemExit(f"unknown group {group!r}; valid: {', '.join(GROUPS)}")
 
@@ -237,7 +262,7 @@ def main(argv: list[str] | None = None) -> int:
             t = statistics.median(r.times)
             per_update = t / r.updates
             rate = r.samples * r.updates / t
-            base = base or rate
+            base = rate if r.head or base is None else base
             print(f"  {r.label:<52} {1e3 * per_update:10.1f} {rate:10,.0f} {rate / base:8.2f}")
     return 0
 

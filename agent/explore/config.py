@@ -47,8 +47,18 @@ RESUMABLE_CHANGES = frozenset({"steps", "progress", "resume", "out", "workers"})
 
 
 # Fields added after runs were first saved, with the value that reproduces a run saved before them
-# (a config.json or checkpoint without the field); their defaults may differ.
-ADDED_FIELDS: dict[str, Any] = {"per_priority": "after"}
+# (a config.json or checkpoint without the field: the behaviour then); their defaults may differ.
+ADDED_FIELDS: dict[str, Any] = {
+    "graph_score": "jacobian",
+    "update_every": 1,
+    "threshold": "fixed",
+    "intrinsic_centre": False,
+    "categorical_output": "log_prob",
+    "target_density": 0.1,
+    "reward_at": "step",
+    "dyn_penalty_every": 1,
+    "per_priority": "after",
+}
 
 
 def _help(text: str, **extra: Any) -> dict[str, Any]:
@@ -126,8 +136,8 @@ class TrainConfig:
     update_every: int = field(
         default=1,
         metadata=_help(
-            "vectorized env steps between dynamics updates: with dyn_batch x k, k times fewer and larger "
-            "updates on the same number of samples"
+            "vectorized env steps between dynamics updates (the original made one per vector step of 20 "
+            "envs; k: k times fewer updates of dyn_batch samples, k times fewer samples)"
         ),
     )
     train_at: Literal["step", "rollout"] = field(
