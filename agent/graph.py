@@ -49,7 +49,8 @@ from .model import EnsembleDynamics
 
 __all__ = [
     "INTERVENTION_SHIFTS", "dependency_graph", "dependency_scores", "graph_disagreement", "input_jacobian",
-    "intervention_scores", "output_cotangents", "reduce_jacobian", "score_variant", "selected_outputs",
+    "intervention_scores", "output_cotangents", "reduce_jacobian", "score_variant", "scores_and_outputs",
+    "selected_outputs",
 ]  # fmt: skip
 
 INTERVENTION_SHIFTS = (0.05, 0.2)
@@ -112,6 +113,19 @@ def input_jacobian(
 ) -> Tensor:
     """d prediction / d token inputs for token inputs x (B, T, D) along the output directions of
     `output_cotangents`: (K, E, B, N, T, D). With the defaults, the full Jacobian (K = Omax)."""
+    return _jacobian_and_outputs(model, x, score, top, probes, gen)[0]
+
+
+def _jacobian_and_outputs(
+    model: EnsembleDynamics,
+    x: Tensor,
+    score: str = "jacobian",
+    top: int = 0,
+    probes: int = 1,
+    gen: torch.Generator | None = None,
+) -> tuple[Tensor, Tensor]:
+    """`input_jacobian` and the forward's raw outputs (E, B, N, Omax), detached: every channel saw
+    the same input, so they are the model's outputs at x."""
     e, n = model.config.ensemble_size, model.layout.n
     with torch.enable_grad():
         xc = model.per_channel(x.detach(), e, n).clone().requires_grad_(True)
@@ -120,9 +134,9 @@ def input_jacobian(
         cot = output_cotangents(model, raw, score, top, probes, gen)
         if cot.shape[0] == 1:
             (jac,) = torch.autograd.grad(pred, xc, grad_outputs=cot[0])
-            return jac.unsqueeze(0)
+            return jac.unsqueeze(0), raw.detach()
         (jac,) = torch.autograd.grad(pred, xc, grad_outputs=cot, is_grads_batched=True)
-    return jac
+    return jac, raw.detach()
 
 
 def reduce_jacobian(
@@ -271,23 +285,40 @@ def dependency_scores(
     `config.graph_top_classes`) selects the outputs (see `selected_outputs`); `probes` defaults to
     `config.graph_probes`. `chunk` bounds memory: the batched backward holds
     K copies of the activations."""
+    return scores_and_outputs(model, obs, action, reduce, chunk, score, top, probes)[0]
+
+
+def scores_and_outputs(
+    model: EnsembleDynamics,
+    obs: Any,
+    action: Any,
+    reduce: str | None = None,
+    chunk: int = 64,
+    score: str | None = None,
+    top: int | None = None,
+    probes: int | None = None,
+) -> tuple[Tensor, Tensor | None]:
+    """`dependency_scores` and, for the derivative scores, the raw outputs (E, B, N, Omax) of the
+    forward they differentiate (None for `intervention`): what the model predicts at (obs, action),
+    for a caller that needs both (ELDEN's reward gate) without a second forward."""
     cfg = model.config
     reduce = reduce or cfg.reduce
     score = score or cfg.graph_score
     top = cfg.graph_top_classes if top is None else top
     probes = cfg.graph_probes if probes is None else probes
     if score == "intervention":
-        return intervention_scores(model, obs, action)
+        return intervention_scores(model, obs, action), None
     if score not in ("jacobian", "probe"):
         raise ValueError(f"score must be 'jacobian', 'probe' or 'intervention', got {score!r}")
     gen = torch.Generator().manual_seed(model.seed) if score == "probe" else None
     x_all = model.encode(obs, action)
-    out = []
+    out, raws = [], []
     for s in range(0, len(x_all), chunk):
         x = x_all[s : s + chunk]
-        jac = input_jacobian(model, x, score, top, probes, gen)
+        jac, raw = _jacobian_and_outputs(model, x, score, top, probes, gen)
         out.append(reduce_jacobian(model, jac, x, reduce, probe=score == "probe").detach())
-    return torch.cat(out)
+        raws.append(raw)
+    return torch.cat(out), torch.cat(raws, dim=1)
 
 
 def dependency_graph(scores: Tensor, epsilon: float) -> Tensor:

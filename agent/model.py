@@ -586,7 +586,12 @@ class EnsembleDynamics(nn.Module):
         """Each member's predicted next state in raw units (E, B, D): the mean for continuous
         variables, the most likely class for categorical ones."""
         obs_t = self._tensor(obs)
-        raw = self(self.encode(obs_t, action)).raw
+        return self.prediction_from_raw(obs_t, self(self.encode(obs_t, action)).raw)
+
+    @torch.no_grad()
+    def prediction_from_raw(self, obs: Any, raw: Tensor) -> Tensor:
+        """`predict` from raw outputs (E, B, N, Omax) already computed for raw flat states obs."""
+        obs_t = self._tensor(obs)
         flat = raw.flatten(-2)
         out = obs_t.unsqueeze(0).repeat(raw.shape[0], 1, 1)
         src = self._out_cont_src

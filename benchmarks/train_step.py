@@ -95,12 +95,13 @@ def main(argv: list[str] | None = None) -> int:
         nargs="+",
         default=[
             "none",
-            "elden:jacobian",
             "elden:probe:1:top2",
-            "elden:probe:1:top2+update_every=4+dyn_batch=128",
+            "elden:probe:1:top2+update_every=1",
+            "elden:probe:1:top2+update_every=1+per_priority=after",
         ],
         help="none, or elden:<graph score> (agent.graph.score_variant names), each optionally with "
-        "+field=value TrainConfig overrides, e.g. elden:probe:1:top2+update_every=4+dyn_batch=128",
+        "+field=value TrainConfig overrides; the defaults: PPO alone, ELDEN's defaults, with one dynamics "
+        "update per vector step (Table 4), and also with the second priority forward (session 4's default)",
     )
     p.add_argument("--rollouts", type=int, default=3, help="timed rollouts per variant")
     p.add_argument("--n-envs", type=int, default=8)

@@ -23,7 +23,7 @@ import torch
 from torch import Tensor
 
 from ..baselines import PCMI
-from ..graph import dependency_graph, dependency_scores, graph_disagreement
+from ..graph import dependency_graph, graph_disagreement, scores_and_outputs
 from ..model import EnsembleDynamics
 from ..spec import SpecView
 
@@ -34,9 +34,12 @@ def _off_diagonal(n: int, t: int, device: torch.device) -> Tensor:
     return ~torch.eye(n, t, dtype=torch.bool, device=device)
 
 
-def _uncertain_factors(model: EnsembleDynamics, spec: SpecView, obs: Any, action: Any) -> Tensor:
-    """(B, N) bool: some member predicts a different next value for some variable of the factor."""
-    pred = model.predict(obs, action)  # (E, B, D)
+def _uncertain_factors(
+    model: EnsembleDynamics, spec: SpecView, obs: Any, action: Any, raw: Tensor | None = None
+) -> Tensor:
+    """(B, N) bool: some member predicts a different next value for some variable of the factor.
+    `raw`: the model's raw outputs at (obs, action), if a forward already computed them."""
+    pred = model.predict(obs, action) if raw is None else model.prediction_from_raw(obs, raw)  # (E, B, D)
     varies = pred.var(0, unbiased=False) > 0  # (B, D)
     return torch.stack([varies[:, s].any(-1) for s in spec.slices], dim=-1)
 
@@ -96,10 +99,10 @@ def elden_reward(
 ) -> tuple[np.ndarray, RewardStats]:
     """ELDEN's reward; `epsilon` a fixed threshold or a `DensityThreshold` (updated with the batch)."""
     spec = model.spec
-    scores = dependency_scores(model, obs, action)  # (B, E, N, T)
+    scores, raw = scores_and_outputs(model, obs, action)  # (B, E, N, T); the score's own forward
     eps = epsilon.update(scores) if isinstance(epsilon, DensityThreshold) else float(epsilon)
     graph = dependency_graph(scores, eps)
-    gate = _uncertain_factors(model, spec, obs, action)
+    gate = _uncertain_factors(model, spec, obs, action, raw)  # no second forward for the gate
     r = graph_disagreement(graph & gate[:, None, :, None])
     off = _off_diagonal(spec.n_factors, spec.n_factors + 1, graph.device)
     density = graph[:, :, off].to(torch.float64).mean()
