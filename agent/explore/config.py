@@ -16,7 +16,6 @@ metadata. Defaults follow the seed's Table 4 where they fit a 2-core CPU; where 
 | `graph_score` | `probe:1:top2`: one random-sign projection per output, the 2 likeliest classes of each categorical output | the exact input Jacobian | one backward instead of one per output slot; the same Thawing detection ROC AUC on the same model (0.775 vs 0.777, docs/results); `jacobian` stays selectable |
 | `reward_at` | `rollout`: the whole rollout scored in one batch at its end, added to SB3's rollout buffer | every step | per-call overhead dominates a score at 8 transitions: the reward's cost per step falls ~2.5x (`benchmarks/train_step.py`) |
 | `dyn_penalty_every` | 4: the partial-derivative penalty on every 4th update, weighted 4x | every update | the same expected gradient for a quarter of the double backwards |
-| `update_every` | 4: one dynamics update (E x 32 samples) every 4 vector steps, i.e. per 32 transitions | one gradient step per vector step: per 20 transitions in the released config (20 envs), per 80 in Table 4's Kitchen (80 envs) | with 8 envs, one update per vector step trained the model 2.5x as often per transition as the original and cost ELDEN ~3x PPO alone on Thawing; every 4th step keeps the original's order of samples per transition (docs/results: ELDEN's eval success on Thawing at 30k steps, 3 seeds, with 1 and 4) |
 | `per_priority` | `step`: each sample's own NLL in the update's forward (the weights before the step, as PER takes the errors its update computes); with mixup, mixup's lam folded to max(lam, 1 - lam) so each mixed sample is at least half its own, and its own targets there give its loss | a second forward after the step (`after`, selectable; runs saved before the field resume only with it) | the second forward was ~20 % of an update; on a rare-event test both single out the rare transition (`tests/test_explore_replay.py`) |
 | `intrinsic_centre` | on | off | success ends the episode; an uncentred bonus above 1 - gamma per step makes success the worse choice (`rewards.RunningCentre`) |
 
@@ -135,11 +134,11 @@ class TrainConfig:
         default=1, metadata=_help("dynamics updates per vectorized env step (Table 4: 1)")
     )
     update_every: int = field(
-        default=4,
+        default=1,
         metadata=_help(
-            "vectorized env steps between dynamics updates (4: one update of dyn_batch samples per member "
-            "per 32 transitions at 8 envs; the original made one per vector step of 20 envs; 1: one per "
-            "vector step, 4x the model's samples and cost)"
+            "vectorized env steps between dynamics updates (Table 4: 1; k: k times fewer updates of "
+            "dyn_batch samples, k times fewer samples: at 4, ELDEN's step costs ~1.8x PPO alone's on "
+            "Thawing instead of ~3x, but the model's detection ROC AUC there fell from 0.87-0.89 to 0.60-0.62)"
         ),
     )
     train_at: Literal["step", "rollout"] = field(
