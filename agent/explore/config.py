@@ -58,7 +58,29 @@ ADDED_FIELDS: dict[str, Any] = {
     "reward_at": "step",
     "dyn_penalty_every": 1,
     "per_priority": "after",
+    "env_kwargs": (),
 }
+
+
+def parse_env_kwargs(pairs: tuple[str, ...] | list[str]) -> dict[str, Any]:
+    """{KEY: VALUE} from KEY=VALUE strings (VALUE read as JSON: numbers, true/false, null, lists;
+    anything that is not JSON stays a string), or AgentConfigError saying how to write one."""
+    out: dict[str, Any] = {}
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        key = key.strip()
+        if not sep or not key.isidentifier():
+            raise AgentConfigError(
+                f"env_kwargs entry {pair!r} is not KEY=VALUE with KEY a Python identifier; write e.g. "
+                "task=butter_in_pot"
+            )
+        if key in out:
+            raise AgentConfigError(f"env_kwargs gives {key!r} twice ({', '.join(pairs)}); give it once")
+        try:
+            out[key] = json.loads(text)
+        except ValueError:
+            out[key] = text
+    return out
 
 
 def _help(text: str, **extra: Any) -> dict[str, Any]:
@@ -71,6 +93,14 @@ class TrainConfig:
 
     # --- the run -------------------------------------------------------------------------------
     env: str = field(default="", metadata=_help("registered Gymnasium id of a factored env"))
+    env_kwargs: tuple[str, ...] = field(
+        default=(),
+        metadata=_help(
+            "keyword arguments of the env, KEY=VALUE each (VALUE read as JSON, else a string), e.g. "
+            "task=butter_in_pot for a rung of Kitchen-v0's task ladder; evaluate and record make the "
+            "run's env the same way"
+        ),
+    )
     method: Method = field(
         default="elden",
         metadata=_help(
@@ -222,6 +252,12 @@ class TrainConfig:
     replay_capacity: int = field(default=100_000, metadata=_help("dynamics replay size [transitions]"))
 
     def __post_init__(self) -> None:
+        if isinstance(self.env_kwargs, str) or not all(isinstance(p, str) for p in self.env_kwargs):
+            raise AgentConfigError(
+                f"env_kwargs must be a sequence of KEY=VALUE strings, got {self.env_kwargs!r}"
+            )
+        object.__setattr__(self, "env_kwargs", tuple(self.env_kwargs))
+        parse_env_kwargs(self.env_kwargs)
         try:
             score_variant(self.graph_score)
         except ValueError as e:
@@ -319,7 +355,18 @@ class TrainConfig:
         if self.out:
             return Path(self.out)
         name = self.env.split("/")[-1] or "env"
+        name += "".join(f"+{pair}" for pair in self.env_kwargs)  # a rung's runs apart from the full task's
         return Path("runs") / name / self.method / f"seed{self.seed}"
+
+    @property
+    def env_kwargs_map(self) -> dict[str, Any]:
+        """`env_kwargs` as the keyword arguments `gymnasium.make(env, **...)` gets."""
+        return parse_env_kwargs(self.env_kwargs)
+
+    @property
+    def env_label(self) -> str:
+        """The env id with its keyword arguments, for titles and printouts."""
+        return self.env + (f" ({', '.join(self.env_kwargs)})" if self.env_kwargs else "")
 
     def replace(self, **changes: Any) -> TrainConfig:
         return dataclasses.replace(self, **changes)
@@ -335,7 +382,7 @@ class TrainConfig:
         """From `to_dict()`; a field added since `d` was saved takes the value that reproduces the run
         it describes (`ADDED_FIELDS`), so resuming an older run with today's defaults names the
         difference instead of silently changing it."""
-        return config_from_dict(cls, {**ADDED_FIELDS, **d}, ("net_arch",))
+        return config_from_dict(cls, {**ADDED_FIELDS, **d}, ("net_arch", "env_kwargs"))
 
     def differences(self, other: TrainConfig, ignore: frozenset[str] = RESUMABLE_CHANGES) -> dict[str, Any]:
         """{field: (self's value, other's value)} for the fields that differ, except `ignore`d ones."""

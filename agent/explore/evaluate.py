@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -40,6 +40,14 @@ class Evaluation:
     length: float
     stage_rates: dict[str, float]
     per_episode: list[dict[str, float]]
+    env_kwargs: dict[str, Any] = dataclasses.field(default_factory=dict)
+    """the keyword arguments the env was made with (a trained policy's: its run's)"""
+
+    @property
+    def env_label(self) -> str:
+        """The env id with its keyword arguments, for printouts."""
+        args = ", ".join(f"{k}={v}" for k, v in self.env_kwargs.items())
+        return self.env + (f" ({args})" if args else "")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -64,22 +72,29 @@ def evaluate(
     def act(obs: Any) -> Any:
         return trained.act(obs, deterministic=deterministic)
 
-    return _run_episodes(trained.env, trained.method, trained.step, act, episodes, seed, trained.wrap_env)
+    return _run_episodes(
+        trained.env, trained.method, trained.step, act, episodes, seed, trained.wrap_env, trained.env_kwargs
+    )
 
 
 def evaluate_random(
-    env_id: str, episodes: int = 20, seed: int = 0, setup_modules: Sequence[str] = ()
+    env_id: str,
+    episodes: int = 20,
+    seed: int = 0,
+    setup_modules: Sequence[str] = (),
+    env_kwargs: Mapping[str, Any] | None = None,
 ) -> Evaluation:
     """The same evaluation for uniformly random actions (the env's action space, seeded with
-    `seed`): the baseline a trained policy has to beat. Its method is "random", its step 0."""
+    `seed`): the baseline a trained policy has to beat. Its method is "random", its step 0.
+    env_kwargs: the env's keyword arguments (a trained policy's run: `TrainedPolicy.env_kwargs`)."""
     if episodes < 1:
         raise AgentConfigError(f"episodes must be >= 1, got {episodes}")
     import_modules(setup_modules)
-    probe = make_env(env_id)
+    probe = make_env(env_id, env_kwargs)
     space = probe.action_space
     probe.close()
     space.seed(seed)
-    return _run_episodes(env_id, "random", 0, lambda obs: space.sample(), episodes, seed)
+    return _run_episodes(env_id, "random", 0, lambda obs: space.sample(), episodes, seed, None, env_kwargs)
 
 
 def _run_episodes(
@@ -90,8 +105,9 @@ def _run_episodes(
     episodes: int,
     seed: int,
     wrap: Callable[[Any], Any] | None = None,
+    env_kwargs: Mapping[str, Any] | None = None,
 ) -> Evaluation:
-    env = make_env(env_id)
+    env = make_env(env_id, env_kwargs)
     if wrap is not None:  # the env as the policy saw it (TrainedPolicy.wrap_env)
         env = wrap(env)
     rows: list[dict[str, float]] = []
@@ -123,5 +139,5 @@ def _run_episodes(
 
     return Evaluation(
         env_id, method, step, episodes, mean("success"), mean("normalized_stage"), mean("ext_return"),
-        mean("length"), {name: n / episodes for name, n in reached.items()}, rows,
+        mean("length"), {name: n / episodes for name, n in reached.items()}, rows, dict(env_kwargs or {}),
     )  # fmt: skip

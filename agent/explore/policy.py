@@ -69,6 +69,11 @@ class TrainedPolicy:
         return self.config.env
 
     @property
+    def env_kwargs(self) -> dict[str, Any]:
+        """The keyword arguments the run made its env with (`TrainConfig.env_kwargs`, e.g. a task rung)."""
+        return self.config.env_kwargs_map
+
+    @property
     def method(self) -> str:
         return self.config.method
 
@@ -130,7 +135,9 @@ def load_policy(path: str | Path) -> TrainedPolicy:
     else:
         config = _config_beside(p)
         source = p
-    full_spec, raw_space, action_space = _env_spaces(config.env, config.policy_obs == "features")
+    full_spec, raw_space, action_space = _env_spaces(
+        config.env, config.policy_obs == "features", config.env_kwargs_map
+    )
     spec = SpecView.of(full_spec)
     if p.suffix == ".pt" and SpecView.from_dict(payload["spec"]) != spec:
         raise AgentConfigError(
@@ -155,12 +162,14 @@ def _config_beside(policy: Path) -> TrainConfig:
         raise AgentConfigError(f"{cfg}: not a run config written by `train` ({e})") from e
 
 
-def _env_spaces(env_id: str, extras: bool = False) -> tuple[Any, Any, Any]:
+def _env_spaces(
+    env_id: str, extras: bool = False, env_kwargs: Mapping[str, Any] | None = None
+) -> tuple[Any, Any, Any]:
     """(factor spec, observation space, action space) of the run's env; with `extras`, the space of
     the env wrapped in `PolicyExtras` (a `features` policy's)."""
     from ..collect import make_env
 
-    env = make_env(env_id)
+    env = make_env(env_id, env_kwargs)
     try:
         spec = getattr(env.unwrapped, "factor_spec", None)
         if spec is None:

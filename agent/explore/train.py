@@ -101,7 +101,7 @@ def make_venv(config: TrainConfig, setup_modules: Sequence[str] = ()) -> DummyVe
     imports `setup_modules` once for all its workers)."""
 
     def factory() -> Any:
-        env = make_env(config.env)
+        env = make_env(config.env, config.env_kwargs_map)
         if config.policy_obs == "features" and hasattr(env.unwrapped, "factor_spec"):
             env = PolicyExtras(env)  # (an env without a factor spec is refused below)
         return Monitor(env)
@@ -343,12 +343,12 @@ def train(
             )  # fmt: skip
             run.checkpoint()
             plot_run(
-                run.log.path, run.out / "curves.png", f"{config.env} · {config.method} · seed {config.seed}"
+                run.log.path, run.out / "curves.png", f"{config.env_label} · {config.method} · seed {config.seed}"
             )
         if not run.ckpt_path.exists():
             run.checkpoint()
             plot_run(
-                run.log.path, run.out / "curves.png", f"{config.env} · {config.method} · seed {config.seed}"
+                run.log.path, run.out / "curves.png", f"{config.env_label} · {config.method} · seed {config.seed}"
             )
         done = int(model.num_timesteps) - start
         elapsed = time.perf_counter() - t0

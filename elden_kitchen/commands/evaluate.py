@@ -53,7 +53,7 @@ def run(config: Config) -> int:
         print(strict_json({k: v for k, v in d.items() if k != "per_episode"}, indent=2))
         return 0
     print(
-        f"{ev.method} on {ev.env}, checkpoint at {ev.step} steps, {ev.episodes} episodes (seeds {config.seed}..{config.seed + ev.episodes - 1})"
+        f"{ev.method} on {ev.env_label}, checkpoint at {ev.step} steps, {ev.episodes} episodes (seeds {config.seed}..{config.seed + ev.episodes - 1})"
     )
     print(f"success rate      {_fmt(ev.success_rate)}")
     print(f"normalized stage  {_fmt(ev.normalized_stage)}  (prefix-based: stages reached in order)")

@@ -192,7 +192,10 @@ def run(cfg: Config) -> int:
     )
 
     out = check_output(cfg.out)
-    env = gym.make(ENV_ID, max_episode_steps=cfg.max_skills)
+    trained = None if cfg.policy in ("scripted", "random") else _TrainedPolicy(cfg.policy)
+    # a trained policy's episodes are of the env its run trained on (its task rung, say)
+    env_kwargs = {**(trained.trained.env_kwargs if trained else {}), "max_episode_steps": cfg.max_skills}
+    env = gym.make(ENV_ID, **env_kwargs)
     base: Any = env.unwrapped
     policy: object
     if cfg.policy == "scripted":
@@ -200,8 +203,9 @@ def run(cfg: Config) -> int:
     elif cfg.policy == "random":
         policy = _RandomPolicy(env, cfg.seed)
     else:
-        policy = _TrainedPolicy(cfg.policy)
-        env = policy.trained.wrap_env(env)  # a `features` policy reads the episode time and flags
+        assert trained is not None
+        policy = trained
+        env = trained.trained.wrap_env(env)  # a `features` policy reads the episode time and flags
     scorer = _scorer(cfg.dynamics, base.factor_spec) if cfg.dynamics else None
     # Every input is valid: write to a temp file beside the output, replace the output at the end.
     # rerun creates the file (so it gets the umask's mode); the name only has to be unused.

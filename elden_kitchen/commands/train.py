@@ -54,6 +54,23 @@ def check_env(env_id: str) -> None:
         )
 
 
+def check_env_kwargs(env_id: str, env_kwargs: dict[str, object]) -> None:
+    """Make the env once with `env_kwargs`, so that a wrong keyword or value (an unknown task) is one
+    error line now, not a traceback from a worker process; ConfigError otherwise."""
+    if not env_kwargs:
+        return
+    import gymnasium as gym
+
+    from ..errors import EldenKitchenError
+
+    try:
+        gym.make(env_id, **env_kwargs).close()
+    except EldenKitchenError as e:
+        raise ConfigError(f"--env-kwargs: {e}") from None
+    except TypeError as e:  # an argument the env does not take
+        raise ConfigError(f"--env-kwargs: env {env_id!r} rejects {sorted(env_kwargs)} ({e})") from None
+
+
 def agent_errors_as_config_errors(fn: Callable[P, R]) -> Callable[P, R]:
     """fn, with the agent layer's errors turned into the CLI's (exit code 2, message kept)."""
 
@@ -145,6 +162,7 @@ def run(config: Config) -> int:
     from ..agent.explore.train import train
 
     tc = config.train_config()
+    check_env_kwargs(tc.env, tc.env_kwargs_map)
     note = rounding_note(tc)
     if note:
         print(note)
@@ -165,7 +183,7 @@ def run(config: Config) -> int:
             recorder.close()
     final = result.final
     print(
-        f"{config.method} on {config.env}, seed {config.seed}: {result.steps} steps in {result.wall_s:.0f} s "
+        f"{config.method} on {config.env_label}, seed {config.seed}: {result.steps} steps in {result.wall_s:.0f} s "
         f"({result.steps_per_s:.1f} steps/s this session)"
     )
     keys = ("success_rate", "normalized_stage", "ext_return", "int_return", "dyn_loss", "graph_density")
