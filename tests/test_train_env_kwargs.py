@@ -68,8 +68,11 @@ def test_a_rung_run_trains_evaluates_and_resumes_on_the_env_its_arguments_make(t
 
 @pytest.mark.parametrize(
     "pairs, says",
-    [(["task=boil_water"], "unknown task 'boil_water'"), (["colour=3"], "unknown argument(s) colour"),
-     (["task"], "KEY=VALUE")],  # fmt: skip
+    [
+        (["task=boil_water"], "unknown task 'boil_water'"),
+        (["colour=3"], "unknown argument(s) colour"),
+        (["task"], "KEY=VALUE"),
+    ],
 )
 def test_bad_env_kwargs_are_one_error_line_and_write_nothing(tmp_path, capsys, pairs, says):
     out = tmp_path / "bad"
