@@ -23,7 +23,7 @@ def test_env_kwargs_parse_json_values_and_refuse_malformed_pairs():
     assert parse_env_kwargs(("task=butter_in_pot", "max_episode_steps=3", "end_on_failure=true")) == {
         "task": "butter_in_pot", "max_episode_steps": 3, "end_on_failure": True,
     }  # fmt: skip
-    assert parse_env_kwargs(("layout={\"pot\": 1}",)) == {"layout": {"pot": 1}}
+    assert parse_env_kwargs(('layout={"pot": 1}',)) == {"layout": {"pot": 1}}
     for bad in (("task",), ("=3",), ("2x=1",)):
         with pytest.raises(AgentConfigError, match="KEY=VALUE"):
             TrainConfig(env="elden_kitchen/Kitchen-v0", env_kwargs=bad)

@@ -343,12 +343,16 @@ def train(
             )  # fmt: skip
             run.checkpoint()
             plot_run(
-                run.log.path, run.out / "curves.png", f"{config.env_label} · {config.method} · seed {config.seed}"
+                run.log.path,
+                run.out / "curves.png",
+                f"{config.env_label} · {config.method} · seed {config.seed}",
             )
         if not run.ckpt_path.exists():
             run.checkpoint()
             plot_run(
-                run.log.path, run.out / "curves.png", f"{config.env_label} · {config.method} · seed {config.seed}"
+                run.log.path,
+                run.out / "curves.png",
+                f"{config.env_label} · {config.method} · seed {config.seed}",
             )
         done = int(model.num_timesteps) - start
         elapsed = time.perf_counter() - t0
