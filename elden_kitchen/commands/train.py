@@ -23,7 +23,7 @@ import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import ParamSpec, TypeVar
+from typing import Any, ParamSpec, TypeVar
 
 from ..agent.errors import AgentError
 from ..agent.explore.config import TrainConfig
@@ -54,7 +54,7 @@ def check_env(env_id: str) -> None:
         )
 
 
-def check_env_kwargs(env_id: str, env_kwargs: dict[str, object]) -> None:
+def check_env_kwargs(env_id: str, env_kwargs: dict[str, Any]) -> None:
     """Make the env once with `env_kwargs`, so that a wrong keyword or value (an unknown task) is one
     error line now, not a traceback from a worker process; ConfigError otherwise."""
     if not env_kwargs:
