@@ -9,8 +9,9 @@ from `elden-kitchen evaluate RUN --json --out RUN/eval.json`). Per method and se
 - eval success and eval stage: the trained policy's success rate and mean normalized stage on the
   evaluation episodes (`eval.json`);
 - training success in each step window: the episode-weighted mean of the rollouts' success rates;
-- steps to a training success of 0.5 and of 0.8: the first rollout whose success rate, averaged over
-  `smooth` consecutive rollouts, reaches it (censored at the run's last step, shown as ">N");
+- steps to the first training success (the first rollout with a successful episode), and to a
+  training success of 0.5 and of 0.8: the first rollout whose success rate, averaged over `smooth`
+  consecutive rollouts, reaches it (censored at the run's last step, shown as "k/n reached");
 - wall time of the run [s] (shared machine: compare within a row, not across sessions).
 
 Writes OUT.md (the table, the seeds, the budgets) and OUT.png (per-seed curves thin, the mean thick).
@@ -97,7 +98,7 @@ def main() -> None:
         raise SystemExit(f"no METHOD/seedS/progress.csv under {a.root}")
     head = ["method", "seeds", "steps", "eval success", "eval stage"]
     head += [f"train success {lo // 1000}k-{hi // 1000}k" for lo, hi in windows]
-    head += ["steps to 0.5", "steps to 0.8", "wall [s]"]
+    head += ["steps to first success", "steps to 0.5", "steps to 0.8", "wall [s]"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for method, by_seed in runs.items():
         seeds = sorted(by_seed)
@@ -106,12 +107,12 @@ def main() -> None:
         cells.append(_ms([r["eval"] for r in rs]))
         cells.append(_ms([r["eval_stage"] for r in rs]))
         cells += [_ms([_window(r["rows"], lo, hi) for r in rs]) for lo, hi in windows]
-        for level in (0.5, 0.8):
+        for level, smooth in ((1e-9, 1), (0.5, a.smooth), (0.8, a.smooth)):
             firsts = []
             for r in rs:
                 step = np.array([x["step"] for x in r["rows"]], float)
                 sr = np.array([x["success_rate"] for x in r["rows"]], float)
-                firsts.append(_first(step, sr, level, a.smooth))
+                firsts.append(_first(step, sr, level, smooth))
             cells.append(_ms(firsts, 0))
         cells.append(_ms([r["wall"] for r in rs], 0))
         lines.append("| " + " | ".join(cells) + " |")

@@ -258,7 +258,8 @@ def test_envs_that_cannot_be_pickled_resume_from_a_seeded_reset(tmp_path):
 
 def test_quickstart_trains_then_compares_with_random_actions(tmp_path, capsys):
     out = tmp_path / "qs"
-    argv = ["quickstart", "--steps", "1600", "--episodes", "5", "--out", str(out), "--no-progress"]
+    argv = ["quickstart", "--env", "elden_kitchen/Thawing-v0", "--method", "none", "--steps", "1600",
+            "--episodes", "5", "--out", str(out), "--no-progress"]  # fmt: skip
     assert main(argv) == 0
     text = capsys.readouterr().out
     assert "learning curve" in text and "random actions" in text and "trained (  1600)" in text
@@ -266,6 +267,32 @@ def test_quickstart_trains_then_compares_with_random_actions(tmp_path, capsys):
     assert main(argv) == 0  # a finished run is resumed (nothing to do) and re-evaluated
     assert capsys.readouterr().out.count("trained (  1600)") == 1
     assert main(["quickstart", "--steps", "0"]) == 2
+
+
+def test_quickstart_defaults_to_elden_on_the_kitchens_lowest_rung(tmp_path, capsys):
+    from elden_kitchen.commands.quickstart import PRESETS, Config
+
+    cfg = Config()
+    assert (cfg.env, cfg.method, cfg.env_kwargs) == (
+        "elden_kitchen/Kitchen-v0",
+        "elden",
+        ("task=butter_in_pot",),
+    )
+    assert (cfg.steps, cfg.episodes) == (PRESETS[cfg.env].steps, PRESETS[cfg.env].episodes)
+    assert Config(env="elden_kitchen/Thawing-v0").env_kwargs == ()  # a preset per env
+    out = tmp_path / "qk"
+    # one rollout (8 envs x 50 skills) and 5-skill episodes: the plumbing, not the learning
+    argv = ["quickstart", "--steps", "400", "--episodes", "2", "--out", str(out), "--no-progress",
+            "--env-kwargs", "task=butter_in_pot", "max_episode_steps=5"]  # fmt: skip
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "elden on elden_kitchen/Kitchen-v0 (task=butter_in_pot, max_episode_steps=5)" in text
+    assert "random actions" in text and "trained (   400)" in text
+    assert load_checkpoint(out)["num_timesteps"] == 400
+    saved = json.loads((out / "config.json").read_text())
+    assert saved["env_kwargs"] == ["task=butter_in_pot", "max_episode_steps=5"] and saved["n_steps"] == 50
+    assert main([*argv[:-3], "--env-kwargs", "task=boil_water"]) == 2
+    assert "unknown task 'boil_water'" in capsys.readouterr().err
 
 
 def test_random_baseline_is_seeded_and_curve_rows_weight_by_episodes():

@@ -56,7 +56,8 @@ def test_evaluate_says_the_stage_is_prefix_based(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_quickstart_rerun_with_more_steps_continues(tmp_path, capsys):
-    args = ["quickstart", "--out", str(tmp_path / "q"), "--episodes", "1", "--no-progress"]
+    args = ["quickstart", "--env", "elden_kitchen/Thawing-v0", "--out", str(tmp_path / "q"), "--episodes", "1",
+            "--no-progress"]  # fmt: skip
     assert main([*args, "--steps", "1024"]) == 0
     assert main([*args, "--steps", "2048"]) == 0  # used to refuse, naming --checkpoint-every
     assert "2048 steps" in capsys.readouterr().out

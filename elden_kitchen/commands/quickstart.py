@@ -1,13 +1,15 @@
 """`elden-kitchen quickstart`: a short training run that shows learning, in minutes, on CPU.
 
-Trains PPO on Thawing-v0 (the seed's small grid world: open the fridge, take the fish out, put it
-in the sink) for `--steps` environment steps, prints the learning curve (success rate and normalized
-stage per stretch of training), then evaluates the trained policy and a uniformly random policy on
-the same seeded episodes. The default method is `none` (PPO alone): at a budget of minutes it is the
-method that learns on this 2-core machine; `--method elden` runs the same with ELDEN's intrinsic
-reward (each step ~15x dearer: ~1 min per 2k steps, see the README's "Training"). The run folder
-holds the usual checkpoint, logs and curves.png; running the command again with the same arguments
-resumes (a finished run is only re-evaluated).
+By default it trains ELDEN (stock PPO with ELDEN's intrinsic reward) on the lowest rung of the
+kitchen's task ladder, Kitchen-v0 with `task=butter_in_pot` (grasp the butter, carry it to the pot,
+drop it in: 4 scripted skills; uniformly random skills manage it in about a third of the 100-skill
+episodes), for `--steps` skill steps with the envs in one worker process per core. It prints the
+learning curve (success rate and normalized stage per stretch of training), then evaluates the
+trained policy and uniformly random skills on the same seeded episodes. `--env-kwargs` picks another
+rung (`task=pot_on_stove`, ...), `--env elden_kitchen/Thawing-v0` the seed's small grid world, and
+`--method none` PPO alone. Unset options take the env's preset (`PRESETS`). The run folder holds the
+usual checkpoint, logs and curves.png; running the command again with the same arguments resumes
+(a finished run is only re-evaluated).
 """
 
 from __future__ import annotations
@@ -20,29 +22,84 @@ from pathlib import Path
 from ..agent.explore.config import Method
 from ..errors import ConfigError, require
 from .checks import check_output_folder, check_seed
-from .train import SETUP_MODULES, agent_errors_as_config_errors, check_env, rounding_note
+from .train import (
+    SETUP_MODULES,
+    agent_errors_as_config_errors,
+    check_env,
+    check_env_kwargs,
+    default_workers,
+    rounding_note,
+)
 
-QUICK_ENV = "elden_kitchen/Thawing-v0"
+QUICK_ENV = "elden_kitchen/Kitchen-v0"
+
+
+@dataclass(frozen=True)
+class Preset:
+    """What quickstart runs on an env unless told otherwise: env arguments, budget, rollout length
+    (`TrainConfig.n_steps`) and evaluation episodes."""
+
+    env_kwargs: tuple[str, ...] = ()
+    steps: int = 20_000
+    n_steps: int = 100
+    episodes: int = 100
+
+
+PRESETS: dict[str, Preset] = {
+    # ~4 min of 2 cores here (docs/results/kitchen_ladder): ELDEN 0.30 -> 0.90 eval success
+    "elden_kitchen/Kitchen-v0": Preset(("task=butter_in_pot",), steps=8_000, n_steps=50, episodes=50),
+    # ~1 min for PPO alone, ~7 min with ELDEN
+    "elden_kitchen/Thawing-v0": Preset(steps=60_000),
+}
+"""Per-env defaults; any other registered factored env gets `Preset()`."""
 
 
 @dataclass(frozen=True)
 class Config:
-    method: Method = field(default="none", metadata={"help": "intrinsic reward (none: PPO alone)"})
-    steps: int = field(default=60_000, metadata={"help": "environment steps (about 1 min for none here)"})
+    method: Method = field(default="elden", metadata={"help": "intrinsic reward (none: PPO alone)"})
+    steps: int | None = field(
+        default=None,
+        metadata={
+            "help": "environment steps (default: the env's preset, 8000 on Kitchen-v0, 60000 on Thawing-v0)"
+        },
+    )
     seed: int = field(default=0, metadata={"help": "seed of training and of the evaluation episodes"})
-    episodes: int = field(default=100, metadata={"help": "evaluation episodes per policy"})
+    episodes: int | None = field(
+        default=None,
+        metadata={"help": "evaluation episodes per policy (default: 50 on Kitchen-v0, else 100)"},
+    )
     env: str = field(default=QUICK_ENV, metadata={"help": "registered env id"})
-    out: str = field(default="", metadata={"help": "run folder (default runs/quickstart/<method>-seed<S>)"})
+    env_kwargs: tuple[str, ...] | None = field(
+        default=None,
+        metadata={
+            "help": "env arguments, KEY=VALUE each (default: the env's preset, task=butter_in_pot on "
+            "Kitchen-v0: the task ladder's lowest rung)"
+        },
+    )
+    out: str = field(
+        default="", metadata={"help": "run folder (default runs/quickstart/<env>/<method>-seed<S>)"}
+    )
     progress: bool = field(default=True, metadata={"help": "show a progress bar"})
 
     def __post_init__(self) -> None:
-        if self.steps < 1:
-            raise ConfigError(f"--steps must be >= 1, got {self.steps}")
-        if self.episodes < 1:
-            raise ConfigError(f"--episodes must be >= 1, got {self.episodes}")
-        check_seed(self.seed, span=self.episodes)
+        p = self.preset
+        steps = p.steps if self.steps is None else self.steps
+        episodes = p.episodes if self.episodes is None else self.episodes
+        object.__setattr__(self, "steps", steps)
+        object.__setattr__(self, "episodes", episodes)
+        if self.env_kwargs is None:
+            object.__setattr__(self, "env_kwargs", p.env_kwargs)
+        if steps < 1:
+            raise ConfigError(f"--steps must be >= 1, got {steps}")
+        if episodes < 1:
+            raise ConfigError(f"--episodes must be >= 1, got {episodes}")
+        check_seed(self.seed, span=episodes)
         if self.out:
             check_output_folder(self.out)
+
+    @property
+    def preset(self) -> Preset:
+        return PRESETS.get(self.env, Preset())
 
 
 def _fmt(v: float) -> str:
@@ -85,22 +142,26 @@ def run(config: Config) -> int:
     from ..agent.explore.runlog import read_csv
     from ..agent.explore.train import train
 
-    out = config.out or f"runs/quickstart/{config.method}-seed{config.seed}"
+    name = config.env.split("/")[-1] + "".join(f"+{pair}" for pair in config.env_kwargs or ())
+    out = config.out or f"runs/quickstart/{name}/{config.method}-seed{config.seed}"
     check_output_folder(out)
+    steps, episodes = int(config.steps or 0), int(config.episodes or 0)
     # A re-run with another --steps continues the run: keep its checkpoint cadence, which the user never
     # set (it derives from the first run's --steps), so only what they changed can differ.
-    every = max(config.steps // 5, 1)
+    every = max(steps // 5, 1)
     saved = Path(out) / "config.json"
     if saved.is_file():
         try:
             every = int(json.loads(saved.read_text())["checkpoint_every"])
         except (ValueError, KeyError, TypeError):
             pass  # unreadable: train reports the folder's state
-    tc = TrainConfig(
-        env=config.env, method=config.method, seed=config.seed, steps=config.steps, out=out,
-        resume=True, progress=config.progress, checkpoint_every=every,
+    tc = agent_errors_as_config_errors(TrainConfig)(
+        env=config.env, env_kwargs=tuple(config.env_kwargs or ()), method=config.method, seed=config.seed,
+        steps=steps, out=out, resume=True, progress=config.progress, checkpoint_every=every,
+        n_steps=config.preset.n_steps, workers=default_workers(config.env),
     )  # fmt: skip
-    print(f"training {config.method} on {config.env} for {config.steps} steps -> {out}")
+    check_env_kwargs(tc.env, tc.env_kwargs_map)
+    print(f"training {config.method} on {tc.env_label} for {steps} steps -> {out}")
     note = rounding_note(tc)
     if note:
         print(note)
@@ -110,13 +171,11 @@ def run(config: Config) -> int:
     print("   env steps        success  stage")
     for a, b, s, st in curve_rows(read_csv(result.out / "progress.csv")):
         print(f"  {a:6d}-{b:<8d}   {_fmt(s)}  {_fmt(st)}")
-    trained = agent_errors_as_config_errors(evaluate)(
-        result.out, config.episodes, config.seed, False, SETUP_MODULES
-    )
+    trained = agent_errors_as_config_errors(evaluate)(result.out, episodes, config.seed, False, SETUP_MODULES)
     rand = agent_errors_as_config_errors(evaluate_random)(
-        config.env, config.episodes, config.seed, SETUP_MODULES
+        config.env, episodes, config.seed, SETUP_MODULES, tc.env_kwargs_map
     )
-    print(f"\nevaluation, the same {config.episodes} seeded episodes (seeds {config.seed}..):")
+    print(f"\nevaluation, the same {episodes} seeded episodes (seeds {config.seed}..):")
     print("  policy            success  stage")
     print(f"  random actions     {_fmt(rand.success_rate)}  {_fmt(rand.normalized_stage)}")
     print(f"  trained ({result.steps:>6d})   {_fmt(trained.success_rate)}  {_fmt(trained.normalized_stage)}")
