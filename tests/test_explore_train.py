@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import pytest
@@ -284,13 +285,18 @@ def test_quickstart_defaults_to_elden_on_the_kitchens_lowest_rung(tmp_path, caps
     # one rollout (8 envs x 50 skills) and 5-skill episodes: the plumbing, not the learning
     argv = ["quickstart", "--steps", "400", "--episodes", "2", "--out", str(out), "--no-progress",
             "--env-kwargs", "task=butter_in_pot", "max_episode_steps=5"]  # fmt: skip
-    assert main(argv) == 0
-    text = capsys.readouterr().out
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")  # an SB3 warning is printed, however often it was seen before
+        assert main(argv) == 0
+    cap = capsys.readouterr()
+    text = cap.out
+    assert "mini-batch" not in cap.err  # the preset's batch divides the rollout: no SB3 warning
     assert "elden on elden_kitchen/Kitchen-v0 (task=butter_in_pot, max_episode_steps=5)" in text
     assert "random actions" in text and "trained (   400)" in text
     assert load_checkpoint(out)["num_timesteps"] == 400
     saved = json.loads((out / "config.json").read_text())
     assert saved["env_kwargs"] == ["task=butter_in_pot", "max_episode_steps=5"] and saved["n_steps"] == 50
+    assert saved["batch_size"] == 40
     assert main([*argv[:-3], "--env-kwargs", "task=boil_water"]) == 2
     assert "unknown task 'boil_water'" in capsys.readouterr().err
 

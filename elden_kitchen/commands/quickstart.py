@@ -37,17 +37,21 @@ QUICK_ENV = "elden_kitchen/Kitchen-v0"
 @dataclass(frozen=True)
 class Preset:
     """What quickstart runs on an env unless told otherwise: env arguments, budget, rollout length
-    (`TrainConfig.n_steps`) and evaluation episodes."""
+    and PPO minibatch (`TrainConfig.n_steps`, `batch_size`: a divisor of the 8-env rollout) and
+    evaluation episodes."""
 
     env_kwargs: tuple[str, ...] = ()
     steps: int = 20_000
     n_steps: int = 100
+    batch_size: int = 32
     episodes: int = 100
 
 
 PRESETS: dict[str, Preset] = {
     # ~4 min of 2 cores here (docs/results/kitchen_ladder): ELDEN 0.30 -> 0.90 eval success
-    "elden_kitchen/Kitchen-v0": Preset(("task=butter_in_pot",), steps=8_000, n_steps=50, episodes=50),
+    "elden_kitchen/Kitchen-v0": Preset(
+        ("task=butter_in_pot",), steps=8_000, n_steps=50, batch_size=40, episodes=50
+    ),
     # ~1 min for PPO alone, ~7 min with ELDEN
     "elden_kitchen/Thawing-v0": Preset(steps=60_000),
 }
@@ -158,7 +162,8 @@ def run(config: Config) -> int:
     tc = agent_errors_as_config_errors(TrainConfig)(
         env=config.env, env_kwargs=tuple(config.env_kwargs or ()), method=config.method, seed=config.seed,
         steps=steps, out=out, resume=True, progress=config.progress, checkpoint_every=every,
-        n_steps=config.preset.n_steps, workers=default_workers(config.env),
+        n_steps=config.preset.n_steps, batch_size=config.preset.batch_size,
+        workers=default_workers(config.env),
     )  # fmt: skip
     check_env_kwargs(tc.env, tc.env_kwargs_map)
     print(f"training {config.method} on {tc.env_label} for {steps} steps -> {out}")
