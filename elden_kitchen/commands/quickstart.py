@@ -2,8 +2,8 @@
 
 By default it trains ELDEN (stock PPO with ELDEN's intrinsic reward) on the lowest rung of the
 kitchen's task ladder, Kitchen-v0 with `task=butter_in_pot` (grasp the butter, carry it to the pot,
-drop it in: 4 scripted skills; uniformly random skills manage it in about a third of the 100-skill
-episodes), for `--steps` skill steps with the envs in one worker process per core. It prints the
+drop it in: 4 scripted skills; uniformly random skills manage it in a fifth to a third of the
+100-skill episodes), for `--steps` skill steps with the envs in one worker process per core. It prints the
 learning curve (success rate and normalized stage per stretch of training), then evaluates the
 trained policy and uniformly random skills on the same seeded episodes. `--env-kwargs` picks another
 rung (`task=pot_on_stove`, ...), `--env elden_kitchen/Thawing-v0` the seed's small grid world, and
@@ -48,7 +48,8 @@ class Preset:
 
 
 PRESETS: dict[str, Preset] = {
-    # ~4 min of 2 cores here (docs/results/kitchen_ladder): ELDEN 0.30 -> 0.90 eval success
+    # 206 s of training on 2 cores at load 2-4, 5.5 min with the evaluation: random skills 0.22,
+    # the trained policy 0.76 on episodes 0-49 (docs/results, "Kitchen-v0 task ladder")
     "elden_kitchen/Kitchen-v0": Preset(
         ("task=butter_in_pot",), steps=8_000, n_steps=50, batch_size=40, episodes=50
     ),
