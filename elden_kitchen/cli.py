@@ -25,7 +25,7 @@ from .errors import EldenKitchenError
 COMMANDS: dict[str, tuple[str, str]] = {
     "quickstart": (
         "elden_kitchen.commands.quickstart",
-        "a short PPO training run on Thawing-v0 that shows learning in minutes (the main job)",
+        "a short ELDEN training run on the kitchen's lowest task rung that shows learning in minutes (the main job)",
     ),
     "demo": ("elden_kitchen.commands.demo", "run the scripted policy on a few kitchens and print its skills"),
     "render": ("elden_kitchen.commands.render", "render a randomized scene to PNG and print its summary"),
