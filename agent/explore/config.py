@@ -83,6 +83,12 @@ def parse_env_kwargs(pairs: tuple[str, ...] | list[str]) -> dict[str, Any]:
     return out
 
 
+def run_name(env: str, env_kwargs: tuple[str, ...] | list[str] = ()) -> str:
+    """The folder name of an env's runs: the id's last part and its KEY=VALUE arguments
+    ("Kitchen-v0+task=pot_on_stove"), so a rung's runs stand apart from the full task's."""
+    return (env.split("/")[-1] or "env") + "".join(f"+{pair}" for pair in env_kwargs)
+
+
 def _help(text: str, **extra: Any) -> dict[str, Any]:
     return {"help": text, **extra}
 
@@ -354,9 +360,7 @@ class TrainConfig:
     def run_dir(self) -> Path:
         if self.out:
             return Path(self.out)
-        name = self.env.split("/")[-1] or "env"
-        name += "".join(f"+{pair}" for pair in self.env_kwargs)  # a rung's runs apart from the full task's
-        return Path("runs") / name / self.method / f"seed{self.seed}"
+        return Path("runs") / run_name(self.env, self.env_kwargs) / self.method / f"seed{self.seed}"
 
     @property
     def env_kwargs_map(self) -> dict[str, Any]:

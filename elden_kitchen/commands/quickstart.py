@@ -142,13 +142,13 @@ def curve_rows(rows: list[dict], bins: int = 8) -> list[tuple[int, int, float, f
 def run(config: Config) -> int:
     require("stable_baselines3", "agent", "elden-kitchen quickstart")
     check_env(config.env)
-    from ..agent.explore.config import TrainConfig
+    from ..agent.explore.config import TrainConfig, run_name
     from ..agent.explore.evaluate import evaluate, evaluate_random
     from ..agent.explore.runlog import read_csv
     from ..agent.explore.train import train
 
-    name = config.env.split("/")[-1] + "".join(f"+{pair}" for pair in config.env_kwargs or ())
-    out = config.out or f"runs/quickstart/{name}/{config.method}-seed{config.seed}"
+    folder = Path("runs/quickstart") / run_name(config.env, config.env_kwargs or ())
+    out = config.out or str(folder / f"{config.method}-seed{config.seed}")
     check_output_folder(out)
     steps, episodes = int(config.steps or 0), int(config.episodes or 0)
     # A re-run with another --steps continues the run: keep its checkpoint cadence, which the user never
