@@ -9,10 +9,14 @@ call) of a transition and marks child <- parent (factor level) when:
    both `gripper` and `eef` (they ride on the hand); the arm and hand to `eef`, whose weight is the whole
    arm's, so the servo-driven arm is not "moved" by what it holds; the counter and floor to no factor.
    A carried object gets `object <- eef, gripper`. A finger contact is the gripper's (the opening's)
-   doing only when its force lies mostly along the fingers' slide axis (`SQUEEZE_FRACTION`): a squeeze,
-   which the finger servo sets; a press with the closed fingers' tips or faces across that axis is
-   carried by the hand alone (`switch <- eef`, not `switch <- gripper`). The gripper's opening is set
-   by what its fingers close on: `gripper <- X` when X squeezes the fingers while the opening changes.
+   doing only as a squeeze, which the finger servo sets: its force lies mostly along the fingers' slide
+   axis (`SQUEEZE_FRACTION`) *and* either that finger slides along its joint into the object at that
+   step (it closes on it, or opens against it: it does work on it) or both fingers press the object
+   toward each other (it is held between them). A press with the closed fingers across that axis,
+   or with a finger that stands still or is pushed back, is carried by the hand alone (`switch <- eef`,
+   not `switch <- gripper`): no other opening would change it. The gripper's opening is set by what
+   presses on its fingers along that axis: `gripper <- X` while the opening changes (X blocks the
+   closing fingers, or pushes a finger back).
 2. **weld**: the melted butter is welded to the pot; while welded and moving, `butter <- pot`.
 3. **action**: the action drives the arm: `eef <- action` when the end effector moved, `gripper <- action`
    when the opening changed.
@@ -131,7 +135,14 @@ class DependencyTracker:
         )
         self._fingers = (int(ids.finger_qpos[0]), int(ids.finger_qpos[1]))
         self._finger_joint = int(ids.finger_joints[0])
+        self._finger_joints = (int(ids.finger_joints[0]), int(ids.finger_joints[1]))
         self._is_finger = (self._mask & (1 << f["gripper"])) != 0
+        # Which finger each finger geom rides on: 0 left, 1 right (the pads' bodies and the fingers').
+        sides = [{int(ids.finger_bodies[k]), int(m.geom_bodyid[ids.pad_geoms[k]])} for k in (0, 1)]
+        self._finger_side = [
+            (0 if int(b) in sides[0] else 1 if int(b) in sides[1] else -1) if fing else -1
+            for b, fing in zip(m.geom_bodyid, self._is_finger)
+        ]
         self._mask_list = [int(v) for v in self._mask]
         self._is_finger_list = [bool(v) for v in self._is_finger]
         self._bits_of = [tuple(i for i in range(N) if v >> i & 1) for v in range(1 << N)]  # set bits
@@ -181,8 +192,13 @@ class DependencyTracker:
         self._edges[:] = False
         self._moved_any[:] = False
         self._prev = self._poses()
+        self._prev_fingers = self._finger_positions()
         self._prev_state = self.sim.cooking_state
         self._prev_time = float(self.sim.data.time)
+
+    def _finger_positions(self) -> tuple[float, float]:
+        q = self._qpos
+        return float(q[self._fingers[0]]), float(q[self._fingers[1]])
 
     def _moved(self, now: tuple, prev: tuple, dt: float) -> list[bool]:
         """Per factor: moved (or turned, or for the gripper and switch, its scalar changed) faster than
@@ -223,8 +239,13 @@ class DependencyTracker:
                 bits |= 1 << i
         if bits:
             self._moved_any |= moved
+        fingers = self._finger_positions()
         if d.ncon and bits:  # a contact edge needs a factor that moved
-            self._contact_edges(moved, bits)
+            pf, rate = self._prev_fingers, SCALAR_RATE * dt
+            # each finger's slide since the last step, where it is motion (not jitter)
+            s0, s1 = fingers[0] - pf[0], fingers[1] - pf[1]
+            slid = (s0 if abs(s0) > rate else 0.0, s1 if abs(s1) > rate else 0.0)
+            self._contact_edges(moved, bits, slid)
         if moved[F["butter"]] and self.sim.butter_welded:
             self._edges[F["butter"], F["pot"]] = True
 
@@ -236,10 +257,13 @@ class DependencyTracker:
                         self._edges[child, parents] = True
                         break
         self._prev = now
+        self._prev_fingers = fingers
         self._prev_state = st
         self._prev_time = float(d.time)
 
-    def _contact_edges(self, moved: list[bool], moved_bits: int) -> None:
+    def _contact_edges(self, moved: list[bool], moved_bits: int, slid: tuple[float, float]) -> None:
+        """Contact edges of one step; `slid`: each finger's slide [m] along its joint since the last
+        step (0 where below the motion threshold)."""
         d = self.sim.data
         ncon = d.ncon
         con = d.contact
@@ -264,14 +288,18 @@ class DependencyTracker:
         grip_bit = 1 << gr
         bits_of = self._bits_of
         is_finger = self._is_finger_list
+        side_of = self._finger_side
         slide = (
             d.xaxis[self._finger_joint].tolist()
             if any(is_finger[geoms[i][0]] or is_finger[geoms[i][1]] for i in keep)
             else None
         )
-        plus: dict[tuple[int, int], list[float]] = {}  # (c, p): summed force on c from p, geom2's side
-        minus: dict[tuple[int, int], list[float]] = {}  # ... geom1's side
-        touch = 0  # bits of the factors touching the fingers
+        if slide is not None:  # each finger's axis and displacement in the world, by its own joint
+            ax = d.xaxis[list(self._finger_joints)].tolist()
+            step = [[slid[k] * ax[k][j] for j in range(3)] for k in (0, 1)]
+        forces = []
+        # (finger side, the other geom's factor bits): the finger's net force on that body (world)
+        by_finger: dict[tuple[int, int], list[float]] = {}
         for i in keep:
             g1, g2 = geoms[i]
             adr = adr_all[i]
@@ -281,20 +309,49 @@ class DependencyTracker:
             f1, f2 = (float(ef[adr + 1]), float(ef[adr + 2])) if dims[i] >= 3 else (0.0, 0.0)
             fr = frames[i]
             on_2 = [f0 * fr[k] + f1 * fr[3 + k] + f2 * fr[6 + k] for k in range(3)]  # world
-            a, b = mask[g1], mask[g2]
+            key = None
             if slide is not None and (is_finger[g1] or is_finger[g2]):
-                # A finger contact is the opening's doing only as a squeeze (force along the slide axis).
-                along = abs(on_2[0] * slide[0] + on_2[1] * slide[1] + on_2[2] * slide[2])
-                norm = math.sqrt(on_2[0] * on_2[0] + on_2[1] * on_2[1] + on_2[2] * on_2[2])
-                if not along > SQUEEZE_FRACTION * norm:
+                if is_finger[g1]:
+                    key, on_other = (side_of[g1], mask[g2]), on_2
+                else:
+                    key, on_other = (side_of[g2], mask[g1]), [-on_2[0], -on_2[1], -on_2[2]]
+                acc = by_finger.setdefault(key, [0.0, 0.0, 0.0])
+                acc[0] += on_other[0]
+                acc[1] += on_other[1]
+                acc[2] += on_other[2]
+            forces.append((g1, g2, on_2, key))
+        # Per finger and body, from the finger's net force on it (single contacts of a multi-point
+        # patch can point anywhere): `along` its slide axis; `squeezes`: against the axis it opens
+        # along (opening = the sum of both joints), toward the other finger; `pushes`: the finger's own
+        # slide goes into the body (it does work on it).
+        along, pushes = set(), set()
+        squeezed = [0, 0]  # per side: bits of the bodies it presses toward the other finger
+        for key, fv in by_finger.items():
+            side, other = key
+            a_k, u = ax[side], step[side]
+            on_axis = fv[0] * a_k[0] + fv[1] * a_k[1] + fv[2] * a_k[2]
+            if abs(on_axis) > SQUEEZE_FRACTION * math.sqrt(fv[0] * fv[0] + fv[1] * fv[1] + fv[2] * fv[2]):
+                along.add(key)
+                if on_axis < 0.0:
+                    squeezed[side] |= other & ~grip_bit
+                if fv[0] * u[0] + fv[1] * u[1] + fv[2] * u[2] > 0.0:
+                    pushes.add(key)
+        # A squeeze: a finger slides into the body, or both fingers press it toward each other.
+        held_between = squeezed[0] & squeezed[1]
+        plus: dict[tuple[int, int], list[float]] = {}  # (c, p): summed force on c from p, geom2's side
+        minus: dict[tuple[int, int], list[float]] = {}  # ... geom1's side
+        touch = 0  # bits of the factors pressing on the fingers along their axis
+        for g1, g2, on_2, key in forces:
+            a, b = mask[g1], mask[g2]
+            if key is not None:
+                other = key[1]
+                if key in along:  # it presses on a finger along the axis: it can set the opening
+                    touch |= other
+                if not (key in pushes or (key in along and other & held_between)):
                     a &= ~grip_bit
                     b &= ~grip_bit
             _accumulate(plus, bits_of[b], bits_of[a], on_2)
             _accumulate(minus, bits_of[a], bits_of[b], on_2)
-            if b & grip_bit:
-                touch |= a
-            if a & grip_bit:
-                touch |= b
         # force[c, p]: net force on factor c from factor p (geom2's side gets +on_2, geom1's side -on_2)
         min_force, edges = self._min_force_list, self._edges
         zero = (0.0, 0.0, 0.0)

@@ -171,12 +171,6 @@ def test_the_latch_picks_the_press_end_and_a_grasp_is_the_grippers():
     assert deps[F["butter"], gr] and deps[gr, F["butter"]]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known disagreement since the faster skills (issue 13) merged: on this layout the toggle's "
-    "closing fingers push the rocker along their slide axis, so the squeeze rule marks switch <- gripper; "
-    "the counterfactual labels say no (no opening intervention changes the press). Open in issue 18.",
-)
 def test_a_press_with_the_closed_fingers_is_not_the_grippers_doing():
     """The toggle presses the rocker with the closed hand: the opening plays no part (the
     counterfactual labels agree), so the rule labels must not mark switch <- gripper."""
@@ -184,3 +178,23 @@ def test_a_press_with_the_closed_fingers_is_not_the_grippers_doing():
 
     _, _, toggle = _toggle_on_layout()
     assert not toggle["local_dependencies"][F["switch"], F["gripper"]]
+
+
+def test_a_carried_object_is_the_grippers_while_the_opening_stands_still():
+    """A carry: the opening does not change, but the butter is held between both fingers' pads along
+    their slide axis, so it moves with the hand and the gripper (another opening would drop it)."""
+    from elden_kitchen.dependencies import F
+    from elden_kitchen.kitchen_skills import GRASP, MOVE_TO_BUTTER, MOVE_TO_POT
+
+    env = gym.make("elden_kitchen/Kitchen-v0").unwrapped
+    env.reset(seed=0)
+    env.step(MOVE_TO_BUTTER)
+    env.step(GRASP)
+    assert env.skills.held() == "butter"
+    before = env.sim.data.qpos[list(env.sim.ids.finger_qpos)].sum()
+    info = env.step(MOVE_TO_POT)[4]
+    after = env.sim.data.qpos[list(env.sim.ids.finger_qpos)].sum()
+    assert info["skill"]["success"] and env.skills.held() == "butter"
+    assert abs(after - before) < 1e-3  # the opening stood still: only the squeeze counts
+    deps = info["local_dependencies"]
+    assert deps[F["butter"], F["gripper"]] and deps[F["butter"], F["eef"]]

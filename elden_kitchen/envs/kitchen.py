@@ -409,7 +409,9 @@ class KitchenEnv(_KitchenBase):
     off the counter), `objects_off_counter` (names), `reward_terms`, `sim_time` [s], and
     `local_dependencies`: bool (7, 8), child factor x (parent factors, action last), derived from the
     simulation during the skill (see `elden_kitchen.dependencies`): contact between factors' bodies
-    while the child moves (the fingers count as eef and gripper), the melted butter's weld to the pot,
+    while the child moves (the fingers count as eef and gripper; as the gripper only in a squeeze: force
+    along the fingers' slide axis from a finger sliding into the object, or an object held between both
+    fingers), the melted butter's weld to the pot,
     the action driving eef and gripper when they move, the factor a skill's motion targets
     (`eef <- butter` for move_to_butter; a carried object gets the same edge; move_to_switch and
     toggle also read the stove's latch, which picks the end of the rocker to press, so `eef <- stove`
@@ -459,6 +461,12 @@ class KitchenEnv(_KitchenBase):
       meatball lies on) stops the MOVE_TO there, failed with "blocked: the butter touched
       meatball/ball", instead of driving on and pressing the other object ~1 cm into the burner (the
       stored penetration later threw it off the counter: random-action fuzzing, 1 episode in 300).
+    - v0, rule labels (issue 18): a finger contact is the gripper's doing (`child <- gripper`) only in a
+      squeeze: its force along the fingers' slide axis and, besides, that finger sliding into the object
+      at that step or both fingers pressing the object toward each other. A press by a
+      finger that stands still or is pushed back (the toggle's pad on the rocker) is the hand's alone:
+      `switch <- eef`, no longer `switch <- gripper`, as the counterfactual labels say. Trajectories
+      are unchanged.
     """
 
     ENV_ID = "Kitchen-v0"
