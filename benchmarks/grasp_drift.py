@@ -28,6 +28,13 @@ velocity-product term (J-dot qvel), and a ball carried on an arc around the arm'
 and ~0.5 m needs ~0.7 m/s^2 of centripetal acceleration, along the pads' long axis (the tool's x axis
 points away from the base); friction then supplies it only by slipping at v = a / b ~ 3.5 mm/s, the
 measured rate, outward along that axis, as measured.
+
+The fix (session 6): the skills grip the ball a quarter turn from that heading, with the fingers'
+slide axis along the arm's radius (`KitchenSkills.grasp_pose`), so the centripetal load presses the
+ball into the outer pad. Layouts 1 / 3 / 7 / 11, 16 carries: before, the ball was lost after 12 / 15 /
+10 / 9 carries (x 13.7 mm on layout 7 after 8); after, x after 16 carries 3.2 / -5.5 / -0.5 mm and
+layout 11 lost after 13 (a residual ~0.4-0.7 mm per carry along the pads' long axis, which no physics
+variant above changes: pad solref 0.008, impratio 100, noslip 10 all lose or creep the same there).
 """
 
 from __future__ import annotations

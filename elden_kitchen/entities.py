@@ -176,6 +176,9 @@ ENTITIES: tuple[Entity, ...] = (
         ),
         factor_order=1,
         grip="ball",
+        # Any heading holds a ball; the skills pick the one with the slide axis along the arm's radius
+        # (`KitchenSkills.grasp_pose`), so a half turn gives the same grasp.
+        grip_period=math.pi,
     ),
 )
 """The kitchen's objects, in composition order (see the module docstring)."""

@@ -281,7 +281,11 @@ class KitchenSkills:
         body = ids.butter_body if name == "butter" else ids.meatball_body
         p = d.xpos[body].copy()
         if name == "meatball":
-            return Pose(p, self.preferred_yaw(p))
+            # The fingers' slide axis along the arm's radius (the tool's x axis across it): a carry
+            # swings the hand around the base, and the ball's centripetal load then presses it into
+            # the outer pad instead of pulling it along both pads, which MuJoCo's velocity-level
+            # friction lets a ball creep along (~1-4 mm per carry, out of the grip after ~10 carries).
+            return Pose(p, wrap_angle(self.preferred_yaw(p) + np.pi / 2))
         # A cube: any body axis lying flat gives its heading, modulo a quarter turn.
         axes = d.xmat[body].reshape(3, 3)
         flat = axes[:, int(np.argmin(np.abs(axes[2])))]

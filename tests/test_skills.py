@@ -440,3 +440,24 @@ def test_a_held_object_lowered_onto_another_stops_there_like_a_collision_reflex(
     r = ks.run(DROP)
     assert r.success, r
     assert np.linalg.norm(d.xpos[ids.meatball_body][:2] - burner[:2]) < sim.geometry.burner_radius
+
+
+def test_a_ball_carried_back_and_forth_stays_centred_between_the_pads():
+    """The meatball is gripped with the fingers' slide axis along the arm's radius, so the swing of a
+    carry presses it into a pad instead of pulling it along them: after 6 carries between pot and
+    stove it is within 3 mm of the tool centre (gripped across the radius it crept 8 mm on this
+    layout, and out of the grip after 10 carries)."""
+    sim = KitchenSim(build_scene())
+    sim.reset(7)
+    ks = KitchenSkills(sim)
+    assert ks.run(MOVE_TO_MEATBALL).success and ks.run(GRASP).success
+    tool, rot = ks.controller.tool_pose()
+    radial = sim.data.xpos[sim.ids.meatball_body][:2] - sim.data.xpos[sim.model.body("panda/link0").id][:2]
+    slide = sim.data.xaxis[sim.ids.finger_joints[0]][:2]
+    assert abs(slide @ radial) / (np.linalg.norm(slide) * np.linalg.norm(radial)) > 0.95
+    for i in range(6):
+        assert ks.run(MOVE_TO_POT if i % 2 == 0 else MOVE_TO_STOVE).success
+        assert ks.held() == "meatball"
+    tool, rot = ks.controller.tool_pose()
+    offset = rot.T @ (sim.data.xpos[sim.ids.meatball_body] - tool)
+    assert np.abs(offset[:2]).max() < 3e-3, offset
