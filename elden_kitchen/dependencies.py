@@ -14,7 +14,9 @@ call) of a transition and marks child <- parent (factor level) when:
    step (it closes on it, or opens against it: it does work on it) or both fingers press the object
    toward each other (it is held between them). A press with the closed fingers across that axis,
    or with a finger that stands still or is pushed back, is carried by the hand alone (`switch <- eef`,
-   not `switch <- gripper`): no other opening would change it. The gripper's opening is set by what
+   not `switch <- gripper`): the toggle's closed-loop press flips the rocker whatever the opening, as
+   the counterfactual labels confirm. A limit of the rule: a still finger pushing a body with its
+   outer face also counts as the hand's, though another opening would move that face. The gripper's opening is set by what
    presses on its fingers along that axis: `gripper <- X` while the opening changes (X blocks the
    closing fingers, or pushes a finger back).
 2. **weld**: the melted butter is welded to the pot; while welded and moving, `butter <- pot`.

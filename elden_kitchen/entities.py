@@ -175,10 +175,7 @@ ENTITIES: tuple[Entity, ...] = (
             Variable("status", 1, "class", "categorical", 3),
         ),
         factor_order=1,
-        grip="ball",
-        # Any heading holds a ball; the skills pick the one with the slide axis along the arm's radius
-        # (`KitchenSkills.grasp_pose`), so a half turn gives the same grasp.
-        grip_period=math.pi,
+        grip="ball",  # any heading holds it (no grip_period): GRASP does not turn the wrist for it
     ),
 )
 """The kitchen's objects, in composition order (see the module docstring)."""

@@ -281,10 +281,11 @@ class KitchenSkills:
         body = ids.butter_body if name == "butter" else ids.meatball_body
         p = d.xpos[body].copy()
         if name == "meatball":
-            # The fingers' slide axis along the arm's radius (the tool's x axis across it): a carry
-            # swings the hand around the base, and the ball's centripetal load then presses it into
-            # the outer pad instead of pulling it along both pads, which MuJoCo's velocity-level
-            # friction lets a ball creep along (~1-4 mm per carry, out of the grip after ~10 carries).
+            # The fingers' slide axis along the arm's radius (the tool's x axis across it, a winding
+            # of +pi/2): a carry swings the hand around the base, and the ball's centripetal load then
+            # presses it into the outer pad instead of pulling it along both pads, which MuJoCo's
+            # velocity-level friction lets a ball creep along (~1-4 mm per carry, out of the grip
+            # after ~10 carries). MOVE_TO_MEATBALL turns the wrist there; GRASP keeps the heading.
             return Pose(p, wrap_angle(self.preferred_yaw(p) + np.pi / 2))
         # A cube: any body axis lying flat gives its heading, modulo a quarter turn.
         axes = d.xmat[body].reshape(3, 3)
@@ -372,6 +373,10 @@ class KitchenSkills:
             obj = "pot" if target == "pot_handle" else target
             grasp = self.grasp_pose(obj)
             period = GRASP_PERIOD[obj]
+            if obj == "meatball":
+                # Any heading holds the ball; the move sets the one `grasp_pose` picks, with the wrist's
+                # winding at +pi/2 (the -pi/2 equivalent would put joint7 near its upper limit).
+                return self._move(grasp.position, grasp.yaw, 2 * np.pi, name, self.preshape[obj])
             return self._move(
                 grasp.position,
                 None if period is None else grasp.yaw,

@@ -468,8 +468,8 @@ class KitchenEnv(_KitchenBase):
       `switch <- eef`, no longer `switch <- gripper`, as the counterfactual labels say. Trajectories
       are unchanged.
     - v0, ball grasp (issue 13's fuzz failure): the meatball is gripped with the fingers' slide axis
-      along the arm's radius (a quarter turn of the wrist from before; MOVE_TO_MEATBALL turns it
-      there). A carry swings the hand around the base; the ball's centripetal load now presses it into
+      along the arm's radius (a quarter turn of the wrist from before, to a winding of +pi/2 that keeps
+      joint7 >= 1.7 rad from its limits; MOVE_TO_MEATBALL turns it there, GRASP keeps the heading). A carry swings the hand around the base; the ball's centripetal load now presses it into
       the outer pad instead of pulling it along both pads, where MuJoCo's velocity-level friction let it
       creep out of the grip (7-14 mm after 8 carries, lost after 9-15; now 0.4-3 mm after 8, held
       through 16 on 3 of 4 layouts: `benchmarks/grasp_drift.py`). A random-action episode could fling
