@@ -14,6 +14,10 @@ from `elden-kitchen evaluate RUN --json --out RUN/eval.json`). Per method and se
   consecutive rollouts, reaches it (censored at the run's last step, shown as "k/n reached");
 - wall time of the run [s] (shared machine: compare within a row, not across sessions).
 
+`--metric stage`: the windows and the curves show the rollouts' mean normalized stage instead of the
+success rate (for a world where no method succeeds yet, such as CarWash-v0 at 100k steps); the
+steps-to columns stay on success.
+
 Writes OUT.md (the table, the seeds, the budgets) and OUT.png (per-seed curves thin, the mean thick).
 """
 
@@ -31,12 +35,12 @@ from elden_kitchen.agent.atomic import save_figure
 from elden_kitchen.agent.explore.runlog import read_csv
 
 
-def _window(rows: list[dict], lo: int, hi: int) -> float:
+def _window(rows: list[dict], lo: int, hi: int, column: str = "success_rate") -> float:
     num = den = 0.0
     for r in rows:
-        if lo < r["step"] <= hi and r["episodes"] and not math.isnan(r["success_rate"]):
+        if lo < r["step"] <= hi and r["episodes"] and not math.isnan(r[column]):
             n = r["episodes_in_rollout"]
-            num += r["success_rate"] * n
+            num += r[column] * n
             den += n
     return num / den if den else math.nan
 
@@ -87,7 +91,13 @@ def main() -> None:
     p.add_argument("--out", required=True, type=Path, help="OUT.md and OUT.png are written")
     p.add_argument("--windows", nargs="+", default=["0-10000", "10000-20000", "20000-30400"])
     p.add_argument("--smooth", type=int, default=3, help="rollouts averaged for steps-to-level")
+    p.add_argument(
+        "--metric", choices=["success", "stage"], default="success",
+        help="what the windows and curves show: training success rate or mean normalized stage",
+    )  # fmt: skip
     a = p.parse_args()
+    column = "success_rate" if a.metric == "success" else "normalized_stage"
+    label = "success" if a.metric == "success" else "stage"
     windows = [tuple(int(x) for x in w.split("-")) for w in a.windows]
     runs: dict[str, dict[int, dict]] = {}
     for method_dir in sorted(d for d in a.root.iterdir() if d.is_dir()):
@@ -97,7 +107,7 @@ def main() -> None:
     if not runs:
         raise SystemExit(f"no METHOD/seedS/progress.csv under {a.root}")
     head = ["method", "seeds", "steps", "eval success", "eval stage"]
-    head += [f"train success {lo // 1000}k-{hi // 1000}k" for lo, hi in windows]
+    head += [f"train {label} {lo // 1000}k-{hi // 1000}k" for lo, hi in windows]
     head += ["steps to first success", "steps to 0.5", "steps to 0.8", "wall [s]"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for method, by_seed in runs.items():
@@ -106,7 +116,7 @@ def main() -> None:
         cells = [method, ",".join(map(str, seeds)), "/".join(sorted({str(r["steps"]) for r in rs}))]
         cells.append(_ms([r["eval"] for r in rs]))
         cells.append(_ms([r["eval_stage"] for r in rs]))
-        cells += [_ms([_window(r["rows"], lo, hi) for r in rs]) for lo, hi in windows]
+        cells += [_ms([_window(r["rows"], lo, hi, column) for r in rs]) for lo, hi in windows]
         for level, smooth in ((1e-9, 1), (0.5, a.smooth), (0.8, a.smooth)):
             firsts = []
             for r in rs:
@@ -132,7 +142,7 @@ def main() -> None:
         curves = []
         for r in by_seed.values():
             step = np.array([x["step"] for x in r["rows"]], float)
-            sr = np.array([x["success_rate"] for x in r["rows"]], float)
+            sr = np.array([x[column] for x in r["rows"]], float)
             ok = np.isfinite(sr)
             ax.plot(step[ok], sr[ok], color=colour, alpha=0.25, linewidth=0.8)
             curves.append(np.interp(grid, step[ok], sr[ok], left=np.nan, right=np.nan))
@@ -142,7 +152,9 @@ def main() -> None:
         ax.plot(grid, mean, color=colour, linewidth=2,
                 label=f"{method} (mean of {len(curves)} seeds)")  # fmt: skip
     ax.set_xlabel("env steps")
-    ax.set_ylabel("training success rate per rollout")
+    ax.set_ylabel(
+        f"training {'success rate' if a.metric == 'success' else 'mean normalized stage'} per rollout"
+    )
     ax.set_ylim(-0.02, 1.02)
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right")
