@@ -136,7 +136,6 @@ class DependencyTracker:
             [ids.hand_body, ids.hand_body, *(ids.entity(n).body for n in self.factors[2:])]
         )
         self._fingers = (int(ids.finger_qpos[0]), int(ids.finger_qpos[1]))
-        self._finger_joint = int(ids.finger_joints[0])
         self._finger_joints = (int(ids.finger_joints[0]), int(ids.finger_joints[1]))
         self._is_finger = (self._mask & (1 << f["gripper"])) != 0
         # Which finger each finger geom rides on: 0 left, 1 right (the pads' bodies and the fingers').
@@ -291,12 +290,9 @@ class DependencyTracker:
         bits_of = self._bits_of
         is_finger = self._is_finger_list
         side_of = self._finger_side
-        slide = (
-            d.xaxis[self._finger_joint].tolist()
-            if any(is_finger[geoms[i][0]] or is_finger[geoms[i][1]] for i in keep)
-            else None
-        )
-        if slide is not None:  # each finger's axis and displacement in the world, by its own joint
+        ax: list[list[float]] = []  # each finger's joint axis in the world, and its displacement
+        step: list[list[float]] = []
+        if any(is_finger[geoms[i][0]] or is_finger[geoms[i][1]] for i in keep):
             ax = d.xaxis[list(self._finger_joints)].tolist()
             step = [[slid[k] * ax[k][j] for j in range(3)] for k in (0, 1)]
         forces = []
@@ -312,7 +308,7 @@ class DependencyTracker:
             fr = frames[i]
             on_2 = [f0 * fr[k] + f1 * fr[3 + k] + f2 * fr[6 + k] for k in range(3)]  # world
             key = None
-            if slide is not None and (is_finger[g1] or is_finger[g2]):
+            if is_finger[g1] or is_finger[g2]:
                 if is_finger[g1]:
                     key, on_other = (side_of[g1], mask[g2]), on_2
                 else:
@@ -323,7 +319,7 @@ class DependencyTracker:
                 acc[2] += on_other[2]
             forces.append((g1, g2, on_2, key))
         # Per finger and body, from the finger's net force on it (single contacts of a multi-point
-        # patch can point anywhere): `along` its slide axis; `squeezes`: against the axis it opens
+        # patch can point anywhere): `along` its slide axis; `squeezed`: against the axis it opens
         # along (opening = the sum of both joints), toward the other finger; `pushes`: the finger's own
         # slide goes into the body (it does work on it).
         along, pushes = set(), set()
