@@ -255,46 +255,60 @@ class ChannelAttention(nn.Module):
 
     def forward_cm(self, q_in: Tensor, kv_in: Tensor, bias: Tensor | None = None) -> tuple[Tensor, Tensor]:
         """`forward` on channel-major activations: q_in (E, N, Q, B, F), kv_in (E, N, T, B, F), bias
-        (E, N, B, Q, T) -> output (E, N, Q, B, F_out), weights (E, N, B, heads, Q, T)."""
+        (E, N, B, Q, T) -> output (E, N, Q, B, F_out), weights (E, N, Q, T, B, heads) (a view;
+        `weights_cm_to_batch_major` gives `forward`'s layout).
+
+        The projections are batched matmuls over the E x N channels, in the activations' own
+        (token, sample) order, so q, k and v come out as (E N, L, B, heads, dk) without a transpose.
+        The products over the few tokens (T = N+1 <= ~10) and a key size of 8-16 are broadcast
+        multiply-and-sum over those blocks: as batched matmuls they were E N B heads tiny matrices,
+        whose per-matrix overhead dominated (~0.4 GFLOP/s), and the transposes into that layout
+        cost as much again in copies (1.4-2x faster forward and backward, `benchmarks/dyn_throughput.py`)."""
         e, n, nq, b, _ = q_in.shape
         t = kv_in.shape[2]
         hk = self.heads * self.dk
         g = e * n
 
-        def proj(x: Tensor, w: Tensor, bb: Tensor | None) -> Tensor:  # -> (E, N, B, heads, L, dk)
+        def proj(x: Tensor, w: Tensor, bb: Tensor | None) -> Tensor:  # -> (E N, L, B, heads, dk)
             x2 = x.reshape(g, -1, x.shape[-1])
             y = torch.bmm(x2, w.reshape(g, -1, hk)) if bb is None else torch.baddbmm(
                 bb.reshape(g, 1, hk), x2, w.reshape(g, -1, hk)
             )  # fmt: skip
-            return y.view(e, n, x.shape[2], b, self.heads, self.dk).permute(0, 1, 3, 4, 2, 5)
+            return y.view(g, x.shape[2], b, self.heads, self.dk)
 
         if q_in is kv_in and self.bq is None:  # self-attention: one matmul for q, k and v
             qkv = torch.bmm(
                 kv_in.reshape(g, -1, kv_in.shape[-1]),
                 torch.cat([self.wq, self.wk, self.wv], dim=-1).reshape(g, -1, 3 * hk),
-            ).view(e, n, t, b, 3, self.heads, self.dk)
-            q, k, v = qkv.permute(4, 0, 1, 3, 5, 2, 6).unbind(0)
+            ).view(g, t, b, 3, self.heads, self.dk)
+            q, k, v = (y.contiguous() for y in qkv.unbind(3))
         else:
             q, k, v = (
                 proj(q_in, self.wq, self.bq),
                 proj(kv_in, self.wk, self.bk),
                 proj(kv_in, self.wv, self.bv),
             )
-        logits = torch.matmul(q, k.transpose(-1, -2)) * (1.0 / math.sqrt(self.dk))  # (E, N, B, h, Q, T)
-        if bias is not None:
-            logits = logits + bias.unsqueeze(-3)
-        w = _softmax(logits)
-        o = torch.matmul(w, v).permute(0, 1, 4, 2, 3, 5).reshape(g, nq * b, hk)  # (E N, Q B, h dk)
+        # logits (E N, Q, T, B, heads): q_t . k_s over the key dims
+        logits = (q.unsqueeze(2) * k.unsqueeze(1)).sum(-1) * (1.0 / math.sqrt(self.dk))
+        if bias is not None:  # (E, N, B, Q, T) -> (E N, Q, T, B, 1)
+            logits = logits + bias.flatten(0, 1).permute(0, 2, 3, 1).unsqueeze(-1)
+        w = _softmax(logits, 2)
+        o = (w.unsqueeze(-1) * v.unsqueeze(1)).sum(2).reshape(g, nq * b, hk)  # (E N, Q B, heads dk)
         wo = self.wo.reshape(g, hk, -1)
         out = torch.bmm(o, wo) if self.bo is None else torch.baddbmm(self.bo.reshape(g, 1, -1), o, wo)
-        return out.view(e, n, nq, b, -1), w
+        return out.view(e, n, nq, b, -1), w.view(e, n, nq, t, b, self.heads)
 
 
-def _softmax(x: Tensor) -> Tensor:
-    """Softmax over the last dim, written out: over the few tokens here (N+1 <= ~10) it is several
-    times faster on CPU than torch.softmax, whose per-row kernel overhead dominates."""
-    z = (x - x.amax(-1, keepdim=True).detach()).exp()
-    return z / z.sum(-1, keepdim=True)
+def weights_cm_to_batch_major(w: Tensor) -> Tensor:
+    """Attention weights of `ChannelAttention.forward_cm` (E, N, Q, T, B, heads) -> (E, B, N, heads, Q, T)."""
+    return w.permute(0, 4, 1, 5, 2, 3)
+
+
+def _softmax(x: Tensor, dim: int = -1) -> Tensor:
+    """Softmax over `dim`, written out: over the few tokens here (N+1 <= ~10) it is several times
+    faster on CPU than torch.softmax, whose per-row kernel overhead dominates."""
+    z = (x - x.amax(dim, keepdim=True).detach()).exp()
+    return z / z.sum(dim, keepdim=True)
 
 
 class EnsembleNet(nn.Module):
@@ -381,7 +395,7 @@ class EnsembleNet(nn.Module):
             h = h + a
             h = h + cast(ChannelMLP, mlp).forward_cm(h)
             if need_weights:
-                weights.append(w.transpose(1, 2))  # (E, B, N, heads, T, T)
+                weights.append(weights_cm_to_batch_major(w))  # (E, B, N, heads, T, T)
         hq = h[:, self.diag, self.diag].unsqueeze(2)  # (E, N, 1, B, F): factor j's own token
         r, wr = self.readout.forward_cm(hq, h, b_read)
         z = hq + r
@@ -391,7 +405,9 @@ class EnsembleNet(nn.Module):
             self.b_head.reshape(e * n, 1, -1), z.reshape(e * n, z.shape[2], -1),
             self.w_head.reshape(e * n, *self.w_head.shape[2:]),
         ).view(e, n, z.shape[2], -1).transpose(1, 2)  # fmt: skip
-        return NetOutput(raw * self.out_mask, weights, wr.transpose(1, 2) if need_weights else None)
+        return NetOutput(
+            raw * self.out_mask, weights, weights_cm_to_batch_major(wr) if need_weights else None
+        )
 
 
 class EnsembleDynamics(nn.Module):

@@ -124,7 +124,8 @@ def main(argv: list[str] | None = None) -> int:
             cfg = cfg.replace(graph_score=score)
         for kv in overrides:
             key, _, value = kv.partition("=")
-            cfg = cfg.replace(**{key: type(getattr(cfg, key))(value)})
+            kind = type(getattr(cfg, key))
+            cfg = cfg.replace(**{key: value.lower() in ("1", "true") if kind is bool else kind(value)})
         runs[v] = Timed(cfg)
         runs[v].learn(2 * base.rollout_size)  # warm-up rollout (model starts at its end) + one more
     times: dict[str, list[dict[str, float]]] = {v: [] for v in runs}

@@ -9,7 +9,7 @@ from elden_kitchen.agent.config import DynamicsConfig, LinearSchedule
 from elden_kitchen.agent.errors import AgentConfigError
 from elden_kitchen.agent.graph import input_jacobian
 from elden_kitchen.agent.method import Elden
-from elden_kitchen.agent.model import EnsembleDynamics
+from elden_kitchen.agent.model import ChannelAttention, EnsembleDynamics, weights_cm_to_batch_major
 from elden_kitchen.agent.training import StepContext, Trainer, jacobian_penalty
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -46,6 +46,32 @@ def test_shapes_and_encoding_follow_the_spec():
     assert pred.shape == (2, 7, 5)
     cat = pred[..., [3, 4]]
     assert torch.equal(cat, cat.round()) and cat[..., 0].max() <= 2 and cat[..., 1].max() <= 1
+
+
+@pytest.mark.parametrize("bias", [False, True])
+@pytest.mark.parametrize("queries", [1, 5])
+def test_channel_major_attention_is_the_written_out_attention(bias, queries):
+    """The model's fast path (`forward_cm`: broadcast products over the tokens, in the activations'
+    own layout) gives the reference einsum path's outputs, weights and gradients, logit bias included."""
+    e, n, t, b, f = 2, 3, 5, 7, 12
+    gen = torch.Generator().manual_seed(0)
+    attn = ChannelAttention(e, n, f, heads=3, dk=4, f_out=6, bias=bias, gen=gen).double()
+    kv = torch.randn(e, b, n, t, f, generator=gen, dtype=torch.float64, requires_grad=True)
+    q = kv if queries == t else torch.randn(e, b, n, queries, f, generator=gen, dtype=torch.float64)
+    logit_bias = torch.randn(e, b, n, queries, t, generator=gen, dtype=torch.float64)
+    ref, w_ref = attn(q, kv, logit_bias)  # (E, B, N, Q, F_out), (E, B, N, heads, Q, T)
+    cm = lambda x: x.permute(0, 2, 3, 1, 4)  # noqa: E731  (E, B, N, L, F) -> (E, N, L, B, F)
+    q_cm = cm(q) if queries != t else None
+    kv_cm = cm(kv)
+    out, w = attn.forward_cm(kv_cm if q_cm is None else q_cm, kv_cm, logit_bias.transpose(1, 2))
+    assert torch.allclose(out.permute(0, 3, 1, 2, 4), ref, atol=1e-12)
+    assert torch.allclose(weights_cm_to_batch_major(w), w_ref, atol=1e-12)
+    cot = torch.randn(ref.shape, generator=gen, dtype=torch.float64)
+    g_ref = torch.autograd.grad(ref, [kv, *attn.parameters()], cot)
+    g_cm = torch.autograd.grad(out.permute(0, 3, 1, 2, 4), [kv, *attn.parameters()], cot)
+    for a, c in zip(g_ref, g_cm):
+        assert torch.allclose(a, c, atol=1e-10)
+    assert float(g_ref[0].abs().max()) > 0  # the input gradient is compared, not two zeros
 
 
 def test_continuous_targets_are_standardized_changes():
