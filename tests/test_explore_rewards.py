@@ -8,7 +8,7 @@ import torch
 import elden_kitchen  # noqa: F401  (registers the envs)
 from elden_kitchen.agent.explore.config import TrainConfig
 from elden_kitchen.agent.explore.learner import CHANGE_FLOOR, INPUT_FLOOR, DynamicsLearner, dynamics_config
-from elden_kitchen.agent.explore.rewards import DensityThreshold, RunningCentre
+from elden_kitchen.agent.explore.rewards import DensityThreshold, RunningCentre, graph_reward
 from elden_kitchen.agent.explore.train import make_venv
 from elden_kitchen.agent.explore.vec_env import IntrinsicRewardVecEnv, PolicyObservation
 from elden_kitchen.agent.spec import SpecView
@@ -214,6 +214,28 @@ def test_density_threshold_follows_a_drifting_score_scale():
     assert density(late, t.epsilon) == pytest.approx(0.1, abs=0.03)
     assert density(late, first) > 0.6  # the fixed threshold's graph would be dense
     assert t.epsilon / first == pytest.approx(25.0, rel=0.3)
+
+
+def test_the_state_parents_reward_ignores_the_action_column():
+    """reward_parents="state": members that disagree only on which children the action moves earn
+    nothing, and the density threshold keeps its share among the state parents alone; "all" (the
+    original) pays for that disagreement."""
+    gen = torch.Generator().manual_seed(0)
+    b, e, n = 64, 5, 4
+    scores = torch.rand(b, e, n, n + 1, generator=gen) * 0.1
+    scores[:, :, :, :n] = scores[:, :1, :, :n]  # every member gives the same state-parent scores
+    scores[:, :, 1, 0] = 5.0  # one true edge, all members agree
+    scores[:, :, :, n] = torch.rand(b, e, n, generator=gen) * 10  # the action column: noisy, large
+    gate = torch.ones(b, n, dtype=torch.bool)
+    r_all, _ = graph_reward(scores, gate, DensityThreshold(0.1))
+    r_state, stats = graph_reward(scores, gate, DensityThreshold(0.1), parents="state")
+    assert r_all.mean() > 0.05
+    assert np.all(r_state == 0.0)
+    assert stats["graph_density"] == pytest.approx(0.1, abs=0.02)  # among the 12 state-parent entries
+    with pytest.raises(ValueError, match="parents"):
+        graph_reward(scores, gate, 0.5, parents="actions")
+    with pytest.raises(Exception, match="reward_parents"):
+        TrainConfig(env="x", method="elden", reward_parents="none")  # type: ignore[arg-type]
 
 
 def test_elden_graph_keeps_its_target_density_without_ground_truth():

@@ -55,6 +55,7 @@ ADDED_FIELDS: dict[str, Any] = {
     "intrinsic_centre": False,
     "categorical_output": "log_prob",
     "target_density": 0.1,
+    "reward_parents": "all",
     "reward_at": "step",
     "dyn_penalty_every": 1,
     "per_priority": "after",
@@ -226,6 +227,13 @@ class TrainConfig:
         default=0.1,
         metadata=_help("share of off-diagonal graph entries that are edges, with threshold=density"),
     )
+    reward_parents: Literal["all", "state"] = field(
+        default="all",
+        metadata=_help(
+            "the graph columns ELDEN's reward reads: all (state factors and the action, as the original) "
+            "or state (the action column left out of the threshold, the graph and the disagreement)"
+        ),
+    )
     epsilon: float = field(
         default=0.05,
         metadata=_help(
@@ -282,6 +290,8 @@ class TrainConfig:
             )
         if not 0.0 < float(self.target_density) < 1.0:
             raise AgentConfigError(f"target_density must lie in (0, 1), got {self.target_density}")
+        if self.reward_parents not in ("all", "state"):
+            raise AgentConfigError(f"reward_parents must be 'all' or 'state', got {self.reward_parents!r}")
         if self.reward_at not in ("step", "rollout"):
             raise AgentConfigError(f"reward_at must be 'step' or 'rollout', got {self.reward_at!r}")
         if self.train_at not in ("step", "rollout"):

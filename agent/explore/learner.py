@@ -240,7 +240,7 @@ class DynamicsLearner:
         t0 = time.perf_counter()
         c = self.config
         if c.method == "elden":
-            r, stats = elden_reward(self.model, obs, action, self.threshold or c.epsilon)
+            r, stats = elden_reward(self.model, obs, action, self.threshold or c.epsilon, c.reward_parents)
         elif c.method == "curiosity":
             r, stats = curiosity_reward(self.model, obs, action, next_obs)
         elif c.method == "disagreement":

@@ -95,16 +95,34 @@ class DensityThreshold:
 
 
 def elden_reward(
-    model: EnsembleDynamics, obs: Any, action: Any, epsilon: float | DensityThreshold
+    model: EnsembleDynamics,
+    obs: Any,
+    action: Any,
+    epsilon: float | DensityThreshold,
+    parents: str = "all",
 ) -> tuple[np.ndarray, RewardStats]:
-    """ELDEN's reward; `epsilon` a fixed threshold or a `DensityThreshold` (updated with the batch)."""
-    spec = model.spec
+    """ELDEN's reward; `epsilon` a fixed threshold or a `DensityThreshold` (updated with the batch);
+    `parents` which columns of the graph it reads (`graph_reward`)."""
     scores, raw = scores_and_outputs(model, obs, action)  # (B, E, N, T); the score's own forward
+    gate = _uncertain_factors(model, model.spec, obs, action, raw)  # no second forward for the gate
+    return graph_reward(scores, gate, epsilon, parents)
+
+
+def graph_reward(
+    scores: Tensor, gate: Tensor, epsilon: float | DensityThreshold, parents: str = "all"
+) -> tuple[np.ndarray, RewardStats]:
+    """The members' disagreement on the thresholded graph of `scores` (B, E, N, N+1), rows of the
+    factors `gate` (B, N) marks uncertain only. `parents="all"` reads every parent column, the action
+    last (the original); `"state"` leaves the action column out of the threshold, the graph and the
+    disagreement, so the reward follows the dependencies among state factors only."""
+    if parents == "state":
+        scores = scores[..., : scores.shape[2]]
+    elif parents != "all":
+        raise ValueError(f"parents must be 'all' or 'state', got {parents!r}")
     eps = epsilon.update(scores) if isinstance(epsilon, DensityThreshold) else float(epsilon)
     graph = dependency_graph(scores, eps)
-    gate = _uncertain_factors(model, spec, obs, action, raw)  # no second forward for the gate
     r = graph_disagreement(graph & gate[:, None, :, None])
-    off = _off_diagonal(spec.n_factors, spec.n_factors + 1, graph.device)
+    off = _off_diagonal(scores.shape[2], scores.shape[3], graph.device)
     density = graph[:, :, off].to(torch.float64).mean()
     r_np = r.detach().cpu().double().numpy()
     return r_np, {
