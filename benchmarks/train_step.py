@@ -10,7 +10,8 @@ from other jobs falls on all alike). Per vectorized env step (n_envs transitions
 
 - env: the envs' own step (`VecEnv.step_wait` under the wrapper);
 - reward: the intrinsic reward (`DynamicsLearner.reward`);
-- dynamics: the dynamics model's updates (`DynamicsLearner.update`);
+- dynamics: the dynamics model's updates (`DynamicsLearner.update`); with `overlap_updates` the time
+  the main thread waited for them (the rest ran beside the env step), and `dyn thread` their own time;
 - PPO: SB3's `train()` (the policy and value updates after each rollout), per step of the rollout;
 - other: the rest (policy forward while collecting, observation encoding, replay, the callback).
 """
@@ -67,19 +68,23 @@ class Timed:
         """One timed rollout and its PPO update -> seconds per vector step of each part."""
         lr = self.run.learner
         sec0 = dict(lr.seconds) if lr is not None else {"reward": 0.0, "dynamics": 0.0}
+        wait0 = lr.waited_s if lr is not None else 0.0
         env0, ppo0 = self.env_s, self.ppo_s
         t0 = time.perf_counter()
         self.learn(self.config.rollout_size)
         wall = time.perf_counter() - t0
         sec = lr.seconds if lr is not None else sec0
         n = self.config.n_steps
+        dyn = (sec["dynamics"] - sec0["dynamics"]) / n
+        overlap = lr is not None and self.config.overlap_updates
         parts = {
             "env": (self.env_s - env0) / n,
             "reward": (sec["reward"] - sec0["reward"]) / n,
-            "dynamics": (sec["dynamics"] - sec0["dynamics"]) / n,
+            "dynamics": (lr.waited_s - wait0) / n if overlap and lr is not None else dyn,
             "ppo": (self.ppo_s - ppo0) / n,
         }
         parts["other"] = wall / n - sum(parts.values())
+        parts["dyn thread"] = dyn if overlap else 0.0
         parts["total"] = wall / n
         return parts
 
@@ -135,17 +140,18 @@ def main(argv: list[str] | None = None) -> int:
     for r in runs.values():
         r.close()
 
-    med = {v: {k: statistics.median(t[k] for t in ts) for k in (*PARTS, "total")} for v, ts in times.items()}
+    cols = (*PARTS, "dyn thread")
+    med = {v: {k: statistics.median(t[k] for t in ts) for k in (*cols, "total")} for v, ts in times.items()}
     ref = med.get("none", {}).get("total")
     print(
         f"env {a.env}: {a.n_envs} envs x {a.n_steps} steps per rollout, {a.rollouts} timed rollouts per "
         "variant in turns, median ms per vector step, torch threads 1"
     )
-    print(f"| variant | {' | '.join(PARTS)} | total | steps/s | x PPO alone |")
-    print("|---|" + "---|" * (len(PARTS) + 3))
+    print(f"| variant | {' | '.join(cols)} | total | steps/s | x PPO alone |")
+    print("|---|" + "---|" * (len(cols) + 3))
     for v, m in med.items():
         ratio = f"{m['total'] / ref:.2f}" if ref else "-"
-        cells = " | ".join(f"{m[k] * 1e3:.1f}" for k in PARTS)
+        cells = " | ".join(f"{m[k] * 1e3:.1f}" for k in cols)
         print(f"| {v} | {cells} | {m['total'] * 1e3:.1f} | {a.n_envs / m['total']:.0f} | {ratio} |")
     return 0
 

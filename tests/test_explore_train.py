@@ -154,6 +154,51 @@ def test_same_seed_gives_identical_rollouts_and_rewards(tmp_path):
     assert [r["rollout_digest"] for r in ra] != [r["rollout_digest"] for r in rc]
 
 
+def test_updates_in_a_background_thread_give_the_same_run(tmp_path, monkeypatch):
+    """--overlap-updates runs each step's dynamics updates beside the next env step; every other use
+    of the learner waits for them, so rollouts, rewards, losses and the model are bit for bit those
+    of the in-line updates."""
+    import torch
+
+    from elden_kitchen.agent.explore.learner import DynamicsLearner
+
+    calls = []
+    inner = DynamicsLearner.update_in_background
+    monkeypatch.setattr(
+        DynamicsLearner, "update_in_background", lambda self, n: (calls.append(n), inner(self, n))[1]
+    )
+    inline, overlap = tmp_path / "inline", tmp_path / "overlap"
+    assert train(inline, "--no-overlap-updates") == 0
+    assert not calls
+    assert train(overlap, "--overlap-updates") == 0
+    assert len(calls) >= 40  # (128 - 32 warm-up steps) / 2 envs: the background path ran
+    assert comparable(read_csv(inline / "progress.csv")) == comparable(read_csv(overlap / "progress.csv"))
+    a, b = (torch.load(p / "dynamics.pt", weights_only=True)["state_dict"] for p in (inline, overlap))
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_an_error_in_a_background_update_is_raised_by_the_next_call():
+    from elden_kitchen.agent.explore.config import TrainConfig
+    from elden_kitchen.agent.explore.learner import DynamicsLearner
+    from elden_kitchen.agent.synthetic import random_transitions, synthetic_spec
+
+    spec = synthetic_spec()
+    learner = DynamicsLearner(spec, TrainConfig(env="x", method="elden", warmup_steps=64, pretrain_updates=0,
+                                                dyn_width=8, ensemble=2))  # fmt: skip
+    obs, act, nxt = random_transitions(spec, 64, noise=0.05, seed=0)
+    learner.add(obs, act, nxt)
+    assert learner.started
+
+    def broken(n):
+        raise RuntimeError("update failed")
+
+    learner._update = broken  # type: ignore[method-assign]
+    learner.update_in_background(1)
+    with pytest.raises(RuntimeError, match="update failed"):
+        learner.add(obs[:2], act[:2], nxt[:2])
+    learner.close()
+
+
 def test_killed_run_resumes_exactly_where_it_stopped(tmp_path):
     ref, killed = tmp_path / "ref", tmp_path / "killed"
     cmd = [sys.executable, "-m", "elden_kitchen.cli", "train", "--method", "elden", "--seed", "0",

@@ -99,6 +99,7 @@ class DynamicsCallback(BaseCallback):
         self._steps_at_start = self.num_timesteps
         self._r_int_sum, self._r_int_n = 0.0, 0
         if self.learner is not None:
+            self.learner.wait()
             self._seconds0 = dict(self.learner.seconds)
 
     def _on_step(self) -> bool:
@@ -118,7 +119,9 @@ class DynamicsCallback(BaseCallback):
                 self._since_update += 1
             if self.learner.started and self._since_update >= self.config.update_every:
                 self._since_update = 0
-                if self.config.train_at == "step":
+                if self.config.train_at == "step" and self.config.overlap_updates:
+                    self.learner.update_in_background(self.config.updates_per_step)
+                elif self.config.train_at == "step":
                     self.learner.update(self.config.updates_per_step)
                 else:
                     self._pending += self.config.updates_per_step
@@ -138,6 +141,8 @@ class DynamicsCallback(BaseCallback):
             # SB3 computed the returns before this callback: recompute them with the added reward.
             buf.compute_returns_and_advantage(last_values=self.locals["values"], dones=self.locals["dones"])
             self._r_int_sum += float(r_int.sum())
+        if self.learner is not None:
+            self.learner.wait()
         if self.learner is not None and self._pending:
             self.learner.update(self._pending)
             self._pending = 0

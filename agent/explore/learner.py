@@ -19,6 +19,7 @@ dropped per sample), whose masked forward passes its reward needs.
 from __future__ import annotations
 
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any, cast
 
 import numpy as np
@@ -117,10 +118,50 @@ class DynamicsLearner:
         self.seconds = {"reward": 0.0, "dynamics": 0.0}
         self._loss_sum = 0.0
         self._loss_n = 0
+        self._pool: ThreadPoolExecutor | None = None
+        self._future: Future[None] | None = None
+        self.waited_s = 0.0  # time callers spent blocked on background updates (not saved)
+
+    # --- background updates (TrainConfig.overlap_updates) ------------------------------------
+    def update_in_background(self, n: int) -> None:
+        """`update(n)` in this learner's one background thread, so that the caller's next work (the
+        policy forward, the env step: waiting on env workers, whose cores then share the update)
+        runs beside it. Every other method of the learner waits for it first (`wait`), and so does
+        the next update: the same updates run on the same data in the same order as `update(n)`,
+        with the learner's own random streams, so results are identical. Whoever reads `model`,
+        `method` or `replay` directly calls `wait()` first."""
+        self.wait()
+        if not self.started or n <= 0:
+            return
+        if self._pool is None:
+            threads = torch.get_num_threads()
+            self._pool = ThreadPoolExecutor(
+                max_workers=1, thread_name_prefix="dynamics-update",
+                initializer=torch.set_num_threads, initargs=(threads,),  # a new thread's own setting
+            )  # fmt: skip
+        self._future = self._pool.submit(self._update, n)
+
+    def wait(self) -> None:
+        """Block until the background update is done; its error, if any, is raised here."""
+        future, self._future = self._future, None
+        if future is not None:
+            t0 = time.perf_counter()
+            try:
+                future.result()
+            finally:
+                self.waited_s += time.perf_counter() - t0
+
+    def close(self) -> None:
+        """Wait for the background update and stop its thread (a later one starts a new thread)."""
+        self.wait()
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
 
     # --- data and training -------------------------------------------------------------------
     def add(self, obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray) -> None:
         """Store a batch of transitions; starts the model once the warm-up is collected."""
+        self.wait()
         act = (
             np.asarray(action)
             .astype(self.replay.action.dtype)
@@ -192,6 +233,10 @@ class DynamicsLearner:
         update's own forward (the weights before the step, as PER takes the errors its update
         computes; `Elden.sample_nll`), with `"after"` a second forward after the step (the pCMI
         model, whose training forward drops a token, always takes the second forward)."""
+        self.wait()
+        self._update(n)
+
+    def _update(self, n: int) -> None:
         if not self.started or n <= 0:
             return
         t0 = time.perf_counter()
@@ -217,14 +262,17 @@ class DynamicsLearner:
 
     @property
     def updates(self) -> int:
+        self.wait()
         return self.trainer.log.steps
 
     @property
     def skipped(self) -> int:
+        self.wait()
         return self.trainer.log.skipped
 
     def pop_loss(self) -> float:
         """Mean per-sample NLL (summed over factors) of the updates since the last call [nats]."""
+        self.wait()
         out = self._loss_sum / self._loss_n if self._loss_n else float("nan")
         self._loss_sum, self._loss_n = 0.0, 0
         return out
@@ -235,6 +283,7 @@ class DynamicsLearner:
     ) -> tuple[np.ndarray, RewardStats]:
         """The intrinsic reward of each transition (B,), before the coefficient; 0 before the start."""
         n = len(obs)
+        self.wait()
         if not self.started:
             return np.zeros(n), {}
         t0 = time.perf_counter()
@@ -264,6 +313,7 @@ class DynamicsLearner:
         edge frequencies over the ensemble members, an edge being score >= `epsilon` (the Jacobian
         graph of agent/graph.py, whatever the reward method; the threshold is read, not updated).
         Needs a started learner."""
+        self.wait()
         if not self.started:
             raise RuntimeError("the dynamics model has not started training; no graphs yet")
         g = dependency_graph(dependency_scores(self.model, obs, action), self.epsilon)
@@ -271,6 +321,7 @@ class DynamicsLearner:
 
     # --- checkpoints -------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
+        self.wait()
         tr = self.trainer
         return {
             "method": {k: v.detach().clone() for k, v in self.method.state_dict().items()},
@@ -288,6 +339,7 @@ class DynamicsLearner:
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.wait()
         tr = self.trainer
         self.method.load_state_dict(state["method"])
         tr.opt.load_state_dict(state["optimizer"])

@@ -274,6 +274,8 @@ class Run:
         self.callback.mark_resumed()
 
     def checkpoint(self) -> Path:
+        if self.learner is not None:
+            self.learner.wait()  # the model and the replay are read below
         buf = io.BytesIO()
         self.model.save(buf)
         envs = _pickle_envs(self.raw_venv) if self._envs_picklable else None
@@ -310,6 +312,8 @@ class Run:
         return result
 
     def close(self) -> None:
+        if self.learner is not None:
+            self.learner.close()
         self.venv.close()
 
 
