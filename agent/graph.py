@@ -29,7 +29,10 @@ where a derivative of a saturated prediction vanishes, at the cost of one forwar
 A factor's entries are reduced to one score per (child j, parent i):
 - per input slot, the sensitivity is |dp/dx| for a continuous slot; for a categorical input (and a
   discrete action), one-hot encoded, it is max_c |dp/dx_c - dp/dx_active|: the derivative along the
-  simplex edge from the active class towards class c (the path mixup trains on);
+  simplex edge from the active class towards class c (the path mixup trains on). The original took
+  the gradient at the active class alone (grad x one-hot); the max over the C - 1 edges is larger:
+  on a trained kitchen model the action column (9 skills) scores ~2x the state parents on average
+  and holds most of the density rule's edges (docs/results/README.md, kitchen ladder at 24k steps);
 - `reduce="max"` (default) takes the largest sensitivity over the child's output slots and the
   parent's input slots, so a factor's size does not inflate its score; `"norm"` takes the
   Frobenius norm of the same block.
