@@ -20,6 +20,7 @@ import numpy as np
 import torch
 
 import elden_kitchen  # noqa: F401  (registers the envs)
+from elden_kitchen.agent.collect import flatten_obs
 from elden_kitchen.agent.explore.checkpoint import load_checkpoint
 from elden_kitchen.agent.explore.config import TrainConfig, parse_env_kwargs
 from elden_kitchen.agent.explore.learner import DynamicsLearner
@@ -51,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
         o, _ = env.reset(seed=1000 + ep)
         for _ in range(a.steps):
             act = int(rng.integers(env.action_space.n))  # type: ignore[attr-defined]
-            obs_l.append(np.concatenate([np.asarray(o[k], np.float64).ravel() for k in spec.names]))
+            obs_l.append(flatten_obs(spec, o))
             act_l.append(act)
             o, _, term, trunc, _ = env.step(act)
             if term or trunc:

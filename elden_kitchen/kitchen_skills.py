@@ -372,18 +372,11 @@ class KitchenSkills:
         if target in ("butter", "meatball", "pot_handle"):
             obj = "pot" if target == "pot_handle" else target
             grasp = self.grasp_pose(obj)
-            period = GRASP_PERIOD[obj]
-            if obj == "meatball":
-                # Any heading holds the ball; the move sets the one `grasp_pose` picks, with the wrist's
-                # winding at +pi/2 (the -pi/2 equivalent would put joint7 near its upper limit).
-                return self._move(grasp.position, grasp.yaw, 2 * np.pi, name, self.preshape[obj])
-            return self._move(
-                grasp.position,
-                None if period is None else grasp.yaw,
-                period or 2 * np.pi,
-                name,
-                self.preshape[obj],
-            )
+            # The move turns to `grasp_pose`'s heading modulo the grip's symmetry. A grip with none
+            # (the ball: any heading holds it) still takes that heading, modulo a full turn: the
+            # winding of +pi/2 (its -pi/2 equivalent would put joint7 near its upper limit).
+            period = GRASP_PERIOD[obj] or 2 * np.pi
+            return self._move(grasp.position, grasp.yaw, period, name, self.preshape[obj])
         if target == "switch":
             site, _, _ = self.switch_press()
             return self._move(d.site_xpos[site] + [0.0, 0.0, tip + kp.hover], None, 2 * np.pi, name)
