@@ -7,8 +7,13 @@ the counterfactual, and the agreement; plus which skills the disagreements came 
 the labels are saved beside it (`.npz`); `--rules-from-replay FILE.npz` re-runs the same episodes
 (the same seeds and coin flips: labelling does not change a trajectory) with rule labels only and
 compares them with that file's counterfactual labels: a rule change is measured in a minute.
+`--dataset FILE.npz` does the same for a dataset of `benchmarks/collect_counterfactual.py` (chunks of
+`agent.collect.collect`, one seed each, merged): each chunk is re-collected with rule labels, checked to
+take the same transitions, and the rules are compared with the dataset's counterfactual labels.
 
     MUJOCO_GL=egl .venv/bin/python benchmarks/label_agreement.py --transitions 300 --out docs/results/label_agreement.md
+    MUJOCO_GL=egl .venv/bin/python benchmarks/label_agreement.py --dataset docs/results/kitchen_cf/kitchen_cf_4000.npz \
+        --out docs/results/kitchen_cf/label_agreement_4000.md
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ from __future__ import annotations
 import argparse
 import collections
 import json
+import re
 import sys
 import time
 from pathlib import Path
@@ -53,6 +59,56 @@ def collect(n: int, seed: int, random_fraction: float, max_steps: int, labels: s
             if term or trunc or len(cf) >= n:
                 break
     return np.array(cf), np.array(rules), skills, episode, time.time() - t0
+
+
+def _part_seeds(meta: dict) -> list[int]:
+    """The seed of every chunk of a merged counterfactual dataset, in order: from its `parts`
+    ("seeds 0-19 (a)", ...) when it joins several merges, else its `seeds`."""
+    parts = meta.get("parts")
+    if parts:
+        out: list[int] = []
+        for part in parts:
+            m = re.match(r"seeds (\d+)-(\d+)", part)
+            if not m:
+                raise SystemExit(f"cannot read the seeds of part {part!r} of the dataset's meta")
+            out.extend(range(int(m[1]), int(m[2]) + 1))
+        return out
+    seeds = meta.get("seeds")
+    if not seeds or any(s is None for s in seeds):
+        raise SystemExit("the dataset's meta names no chunk seeds: not a collect_counterfactual.py dataset")
+    return [int(s) for s in seeds]
+
+
+def replay_dataset(path: str, random_fraction: float) -> tuple[np.ndarray, np.ndarray, list[str], int, float]:
+    """(counterfactual labels, rule labels, skill names, episodes, seconds) of a chunked dataset."""
+    from elden_kitchen.agent.collect import collect
+    from elden_kitchen.agent.data import TransitionDataset
+
+    data = TransitionDataset.load(path)
+    if data.meta.get("env_kwargs", {}).get("labels") != "counterfactual":
+        raise SystemExit(f"{path}: not a counterfactual-labelled dataset (meta env_kwargs {data.meta.get('env_kwargs')})")
+    seeds = _part_seeds(data.meta)
+    n = len(data)
+    if n % len(seeds):
+        raise SystemExit(f"{path}: {n} transitions do not split into {len(seeds)} equal chunks")
+    size = n // len(seeds)
+    t0, rules = time.time(), []
+    for k, seed in enumerate(seeds):
+        d = collect(
+            "elden_kitchen/Kitchen-v0", max_transitions=size, random_fraction=random_fraction, seed=seed,
+            progress=False, env_kwargs={"labels": "rules"},
+        )  # fmt: skip
+        part = slice(k * size, (k + 1) * size)
+        if not (np.array_equal(d.obs, data.obs[part]) and np.array_equal(d.action, data.action[part])):
+            raise SystemExit(
+                f"chunk {k} (seed {seed}) took other transitions than the dataset's: give the random "
+                "fraction it was collected with (--random-fraction), or collect it again with this package"
+            )
+        rules.append(d.deps)
+    names = gym.make("elden_kitchen/Kitchen-v0").unwrapped.skill_names
+    skills = [names[int(a)] for a in data.action]
+    episodes = len(np.unique(data.episode))
+    return data.deps.astype(bool), np.concatenate(rules).astype(bool), skills, episodes, time.time() - t0
 
 
 def table(cf: np.ndarray, rules: np.ndarray, skills: list[str]) -> tuple[str, dict]:
@@ -103,8 +159,14 @@ def main() -> None:
     ap.add_argument("--max-steps", type=int, default=50, help="skills per episode")
     ap.add_argument("--out", type=str, default=None, help="markdown file to write (.json, .npz beside it)")
     ap.add_argument("--rules-from-replay", type=str, default=None, help="saved .npz: replay its episodes")
+    ap.add_argument(
+        "--dataset", type=str, default=None,
+        help="a merged dataset of collect_counterfactual.py: replay its chunks with rule labels",
+    )  # fmt: skip
     args = ap.parse_args()
-    if args.rules_from_replay:
+    if args.dataset:
+        cf, rules, skills, episodes, secs = replay_dataset(args.dataset, args.random_fraction)
+    elif args.rules_from_replay:
         saved = np.load(args.rules_from_replay)
         _, rules, skills, episodes, secs = collect(
             len(saved["cf"]), args.seed, args.random_fraction, args.max_steps, labels="rules"
@@ -120,18 +182,23 @@ def main() -> None:
         )
     md, stats = table(cf, rules, skills)
     cmd = "MUJOCO_GL=egl .venv/bin/python benchmarks/label_agreement.py " + " ".join(sys.argv[1:])
+    if args.dataset:
+        where = f"the {len(cf)} transitions of {args.dataset} ({episodes} episodes), replayed with rule labels"
+    else:
+        where = (
+            f"{episodes} episodes (seeds {args.seed}..{args.seed + episodes - 1}), scripted policy with "
+            f"{args.random_fraction:.0%} random skills, at most {args.max_steps} skills per episode"
+        )
     header = (
         "# Rule labels vs counterfactual labels, per (child, parent) pair (Kitchen-v0)\n\n"
         f"Command: `{cmd}`\n\n"
-        f"{episodes} episodes (seeds {args.seed}..{args.seed + episodes - 1}), scripted policy with "
-        f"{args.random_fraction:.0%} random skills, at most {args.max_steps} skills per episode; "
-        f"{secs:.0f} s on one core of a shared machine.\n\n"
+        f"{where}; {secs:.0f} s on one core of a shared machine.\n\n"
     )
     print(header + md)
     if args.out:
         Path(args.out).write_text(header + md)
         Path(args.out).with_suffix(".json").write_text(json.dumps(stats, indent=1))
-        if not args.rules_from_replay:
+        if not (args.rules_from_replay or args.dataset):
             np.savez_compressed(
                 Path(args.out).with_suffix(".npz"), cf=cf, rules=rules, skills=np.array(skills)
             )

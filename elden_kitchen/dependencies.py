@@ -284,7 +284,7 @@ class DependencyTracker:
             return
         dims = con.dim[:ncon].tolist()
         frames = con.frame[:ncon].tolist()
-        ef = d.efc_force
+        ef = self.sim.constraint_forces()  # after `step`, `d.efc_force` is not yet solved
         N, gr = self._n, self._gripper
         grip_bit = 1 << gr
         bits_of = self._bits_of

@@ -6,7 +6,10 @@ state just reached* and advances the cooking state machine (`cooking.transition`
 simulated time; the task's predicates (`task.evaluate`) follow. Each physics step is run as `mj_step2`
 (integrate from the current state) then `mj_step1` (kinematics and collisions at the new state), which
 is bit for bit `mj_step`, so after `step()` the positions, contacts, facts, cooking state and
-predicates all describe the same instant: nothing is a step late. `step(n, ctrl=...)` ramps the
+predicates all describe the same instant: nothing is a step late. The one thing `mj_step1` does not
+compute is the constraint solve: `data.efc_force` after `step()` is whatever the arena held there (the
+last solve's rows, for another contact set, or memory never written), so read the contact forces
+through `constraint_forces()`, which solves them at this instant. `step(n, ctrl=...)` ramps the
 actuator commands linearly to `ctrl` over its n steps (how a controller sends one control step).
 While the cooking is at rest (`cooking.at_rest`, cold and off) and no waking fact holds
 (`cooking.WAKES`), the cooking is skipped and the facts measured once at the end of the call.
@@ -380,6 +383,20 @@ class KitchenSim:
         self.predicates = evaluate(self.cooking_state, self.facts)
 
     # ------------------------------------------------------------------ measurement
+    def constraint_forces(self) -> np.ndarray:
+        """`data.efc_force` solved at the current state: the constraint (contact, joint-limit, weld)
+        forces that the contacts and `efc_address` of `data` refer to.
+
+        `step()` ends with `mj_step1` (kinematics, collisions and the constraint rows at the new state),
+        which leaves the solve to the next step's `mj_step2`; this runs the acceleration stage now
+        (`mj_forwardSkip` from the velocity stage, no sensors) with the current `data.ctrl`. It writes
+        only what `mj_step2` recomputes before it integrates (`qacc`, `qfrc_actuator`,
+        `qfrc_constraint`, `efc_force`, the solver's statistics; `qacc_warmstart` is untouched), so
+        the trajectory stays bit for bit the same. Returns the live `data.efc_force` (nefc,).
+        """
+        mujoco.mj_forwardSkip(self.model, self.data, mujoco.mjtStage.mjSTAGE_VEL, 1)
+        return self.data.efc_force
+
     def measure_facts(self, data: mujoco.MjData | None = None) -> Facts:
         """The facts at the current state of `data` (default this sim's), from its last kinematics and
         collision pass (kept current by `step`, `forward`, `reset`): no lag."""

@@ -198,3 +198,70 @@ def test_a_carried_object_is_the_grippers_while_the_opening_stands_still():
     assert abs(after - before) < 1e-3  # the opening stood still: only the squeeze counts
     deps = info["local_dependencies"]
     assert deps[F["butter"], F["gripper"]] and deps[F["butter"], F["eef"]]
+
+
+def _labelled_episode(poison: bool, seed: int = 1, steps: int = 12):
+    """(labels, observations) of a seeded random episode; with `poison`, every control step first
+    overwrites MjData's constraint forces with huge values (what an unsolved arena can hold)."""
+    env = gym.make("elden_kitchen/Kitchen-v0").unwrapped
+    d = env.sim.data
+    if poison:
+        env.sim.step_callbacks.insert(0, lambda: d.efc_force.fill(1e4))
+    rng = np.random.default_rng(seed)
+    obs, _ = env.reset(seed=seed)
+    labels, observations = [], []
+    for _ in range(steps):
+        obs, _, term, trunc, info = env.step(int(rng.integers(env.n_actions)))
+        labels.append(info["local_dependencies"].copy())
+        observations.append(np.concatenate([np.ravel(v) for v in obs.values()]))
+        if term or trunc:
+            break
+    return labels, observations
+
+
+def test_contact_labels_read_forces_solved_at_the_step_they_label():
+    """`sim.step` ends with `mj_step1`, which leaves `efc_force` unsolved (stale rows of another
+    contact set, or never-written memory: labels that changed from one process to the next). The
+    contact rule must solve the forces itself, so garbage in the buffer changes no label, and the
+    buffer's content never reaches the physics."""
+    clean, obs_clean = _labelled_episode(False)
+    poisoned, obs_poisoned = _labelled_episode(True)
+    assert len(clean) == len(poisoned)
+    for a, b in zip(obs_clean, obs_poisoned):
+        np.testing.assert_array_equal(a, b)
+    for t, (a, b) in enumerate(zip(clean, poisoned)):
+        assert np.array_equal(a, b), (t, np.argwhere(a != b))
+    assert sum(int(m[:, :-1].sum()) for m in clean) > 0  # the episode has contact edges to check
+
+
+def test_constraint_forces_are_a_fresh_solve_that_leaves_the_trajectory_alone():
+    import copy
+
+    import mujoco
+
+    from elden_kitchen.kitchen_skills import GRASP, MOVE_TO_BUTTER
+
+    def run(solve: bool):
+        env = gym.make("elden_kitchen/Kitchen-v0").unwrapped
+        env.reset(seed=0)
+        sim = env.sim
+        seen = []
+        if solve:
+            def check():
+                ref = copy.copy(sim.data)  # an independent MjData at the same state
+                mujoco.mj_forward(sim.model, ref)
+                f = sim.constraint_forces()
+                assert sim.data.nefc == ref.nefc
+                np.testing.assert_array_equal(f[: ref.nefc], ref.efc_force[: ref.nefc])
+                seen.append(int(sim.data.ncon))
+
+            sim.step_callbacks.insert(0, check)
+        env.step(MOVE_TO_BUTTER)
+        env.step(GRASP)
+        return sim.data.qpos.copy(), sim.data.qvel.copy(), seen
+
+    q0, v0, _ = run(False)
+    q1, v1, seen = run(True)
+    assert seen and max(seen) > 0  # solved with contacts present
+    np.testing.assert_array_equal(q0, q1)
+    np.testing.assert_array_equal(v0, v1)

@@ -474,6 +474,13 @@ class KitchenEnv(_KitchenBase):
       creep out of the grip (7-14 mm after 8 carries, lost after 9-15; now 0.4-3 mm after 8, held
       through 16 on 3 of 4 layouts: `benchmarks/grasp_drift.py`). A random-action episode could fling
       the escaped ball off the counter. The scripted solution is unchanged (100/100 layouts, median 33).
+    - v0, contact forces of the rule labels: the contact rule read MjData's `efc_force` after
+      `mj_step1`, before any solve at that state (the previous solve's rows, misaligned when the
+      contact set changed, or never-written memory), so a label near the force threshold could differ
+      between two processes running the same seed. It now solves the forces at the labelled instant
+      (`KitchenSim.constraint_forces`). Trajectories, observations and rewards are bit for bit
+      unchanged; 18 label entries in 16 of the 578 steps of `benchmarks/golden.py` changed, and
+      the labels are the same in every process.
     """
 
     ENV_ID = "Kitchen-v0"
@@ -615,6 +622,7 @@ class KitchenLowLevelEnv(_KitchenBase):
     - v0, task ladder: `task` (as Kitchen-v0's).
     - v0, hardening revision: as Kitchen-v0's; wrong-shaped or non-numeric actions raise
       `InvalidActionError` (a (2, 2) action used to be flattened and run).
+    - v0, contact forces of the rule labels: as Kitchen-v0's (solved at the labelled control step).
     """
 
     ENV_ID = "KitchenLowLevel-v0"
