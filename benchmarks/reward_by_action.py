@@ -38,7 +38,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=int, default=30000)
     p.add_argument("--windows", type=int, default=3, help="equal windows of the run's steps")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--coef", type=float, default=1.0, help="intrinsic reward coefficient")
+    p.add_argument(
+        "--coef", type=float, default=1.0,
+        help="intrinsic reward coefficient (1: the committed results'; train's default is 0.1 since session 8)",
+    )  # fmt: skip
     p.add_argument(
         "--env-kwargs", nargs="*", default=[], help="KEY=VALUE env arguments (e.g. task=pot_on_stove)"
     )

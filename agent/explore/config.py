@@ -17,10 +17,11 @@ metadata. Defaults follow the seed's Table 4 where they fit a 2-core CPU; where 
 | `reward_at` | `rollout`: the whole rollout scored in one batch at its end, added to SB3's rollout buffer | every step | per-call overhead dominates a score at 8 transitions: the reward's cost per step falls ~2.5x (`benchmarks/train_step.py`) |
 | `dyn_penalty_every` | 4: the partial-derivative penalty on every 4th update, weighted 4x | every update | the same expected gradient for a quarter of the double backwards |
 | `per_priority` | `step`: each sample's own NLL in the update's forward (the weights before the step, as PER takes the errors its update computes); with mixup, mixup's lam folded to max(lam, 1 - lam) so each mixed sample is at least half its own, and its own targets there give its loss | a second forward after the step (`after`, selectable; runs saved before the field resume only with it) | the second forward was ~20 % of an update; on a rare-event test both single out the rare transition (`tests/test_explore_replay.py`) |
+| `intrinsic_coef` | 0.1 | 1 | the original averages its graph variance over 35 x 36 variable-level entries, most of them static fixtures that are never uncertain; our factor-level graph has no such dilution. At 1 ELDEN fell below PPO alone on Thawing-v0 (eval success 0.73 +- 0.14 vs 0.98, 3 seeds, 30k steps) and on Kitchen-v0 `pot_on_stove` (0.05 +- 0.02 vs 0.53, 2 seeds, 24k); at 0.1: 0.99 +- 0.01 and 0.42 +- 0.05 (docs/results, `thawing_coef0.1/`, `kitchen_ladder_24k/`) |
 | `intrinsic_centre` | on | off | success ends the episode; an uncentred bonus above 1 - gamma per step makes success the worse choice (`rewards.RunningCentre`) |
 
-Everything else is Table 4 (lr 1e-4, batch 32, clip 0.1, tanh [128, 128], GAE 0.98, intrinsic
-coefficient 1, one dynamics update per policy step, ensemble 5, PER alpha 0.5, mixup Beta(0.1, 0.1)
+Everything else is Table 4 (lr 1e-4, batch 32, clip 0.1, tanh [128, 128], GAE 0.98, one dynamics
+update per policy step, ensemble 5, PER alpha 0.5, mixup Beta(0.1, 0.1)
 on categorical data) or SB3's default (10 epochs, value coefficient 0.5, grad norm 0.5).
 """
 
@@ -157,7 +158,13 @@ class TrainConfig:
     )
 
     # --- intrinsic reward and the online dynamics model ---------------------------------------
-    intrinsic_coef: float = field(default=1.0, metadata=_help("intrinsic reward coefficient"))
+    intrinsic_coef: float = field(
+        default=0.1,
+        metadata=_help(
+            "intrinsic reward coefficient (the original's 1 left ELDEN below PPO alone on Thawing-v0 and "
+            "the kitchen here: agent/explore/config.py)"
+        ),
+    )
     warmup_steps: int = field(
         default=2_000,
         metadata=_help(

@@ -48,8 +48,9 @@ class Preset:
 
 
 PRESETS: dict[str, Preset] = {
-    # 206 s of training on 2 cores at load 2-4, 5.5 min with the evaluation: random skills 0.22,
-    # the trained policy 0.76 on episodes 0-49 (docs/results, "Kitchen-v0 task ladder")
+    # 113 s of training on 2 quiet cores (399 s beside three other jobs), ~3.5 min with the
+    # evaluation: random skills 0.24, the trained policy 0.86 on episodes 0-49 at the intrinsic
+    # coefficient 0.1 (docs/results/kitchen_ladder/quickstart.txt)
     "elden_kitchen/Kitchen-v0": Preset(
         ("task=butter_in_pot",), steps=8_000, n_steps=50, batch_size=40, episodes=50
     ),
