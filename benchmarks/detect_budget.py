@@ -10,6 +10,8 @@ The split, batches and schedule are eval-detection's (`run_detection`): episodes
 annealing window is a fraction of `--steps`, so an intermediate budget is a point on the way, not a
 shorter run of its own. After each budget `budget.json` and `budget.md` (pooled table) are rewritten,
 and after the last one `pairs.md` (per (child, parent) ROC AUC of each score) and `elden.pt`.
+`--load OUT/elden.pt` trains nothing: it scores that saved model with `--scores` on the same split and
+prints one row per score (e.g. `attn` on a model trained without it).
 """
 
 from __future__ import annotations
@@ -28,7 +30,24 @@ from elden_kitchen.agent.data import TransitionDataset
 from elden_kitchen.agent.detection import DetectionConfig
 from elden_kitchen.agent.method import Elden
 from elden_kitchen.agent.metrics import evaluate_detection, roc_auc
+from elden_kitchen.agent.model import EnsembleDynamics
 from elden_kitchen.agent.training import EncodedData, Trainer
+
+
+def score_saved(args: argparse.Namespace, data: TransitionDataset) -> None:
+    """Score a saved model (`--load`) with each `--scores` variant on `--data`'s validation/test split."""
+    model = EnsembleDynamics.load(args.load)
+    det = DetectionConfig(methods=("elden",), dynamics=model.config, seed=args.seed)
+    _, val, test = data.split(det.split, seed=det.seed)
+    elden = Elden(data.spec_dict, model.config, seed=det.seed)
+    elden.model = model
+    elden.eval()
+    for variant in args.scores:
+        method = Attn.sharing(elden) if variant == "attn" else elden.with_score(variant)
+        m = evaluate_detection(method.dataset_scores(val), val.deps, method.dataset_scores(test), test.deps, method.threshold)
+        row = {"model": str(args.load), "score": variant, "roc_auc": m.roc_auc, "f1": m.f1, "precision": m.precision,
+               "recall": m.recall, "pair_roc_auc": m.pair_roc_auc}  # fmt: skip
+        print(json.dumps(row), flush=True)
 
 
 def main() -> None:
@@ -41,9 +60,13 @@ def main() -> None:
     ap.add_argument("--scores", nargs="+", default=["jacobian", "intervention"])
     ap.add_argument("--ensemble", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--load", type=Path, default=None, help="score this saved elden.pt instead of training")
     args = ap.parse_args()
     torch.set_num_threads(1)
     data = TransitionDataset.load(args.data)
+    if args.load is not None:
+        score_saved(args, data)
+        return
     dyn = getattr(DynamicsConfig, args.preset.replace("-", "_"))(
         n_batches=args.steps, ensemble_size=args.ensemble
     )
