@@ -44,7 +44,9 @@ def score_saved(args: argparse.Namespace, data: TransitionDataset) -> None:
     elden.eval()
     for variant in args.scores:
         method = Attn.sharing(elden) if variant == "attn" else elden.with_score(variant)
-        m = evaluate_detection(method.dataset_scores(val), val.deps, method.dataset_scores(test), test.deps, method.threshold)
+        m = evaluate_detection(
+            method.dataset_scores(val), val.deps, method.dataset_scores(test), test.deps, method.threshold
+        )
         row = {"model": str(args.load), "score": variant, "roc_auc": m.roc_auc, "f1": m.f1, "precision": m.precision,
                "recall": m.recall, "pair_roc_auc": m.pair_roc_auc}  # fmt: skip
         print(json.dumps(row), flush=True)

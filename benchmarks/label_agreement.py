@@ -86,7 +86,9 @@ def replay_dataset(path: str, random_fraction: float) -> tuple[np.ndarray, np.nd
 
     data = TransitionDataset.load(path)
     if data.meta.get("env_kwargs", {}).get("labels") != "counterfactual":
-        raise SystemExit(f"{path}: not a counterfactual-labelled dataset (meta env_kwargs {data.meta.get('env_kwargs')})")
+        raise SystemExit(
+            f"{path}: not a counterfactual-labelled dataset (meta env_kwargs {data.meta.get('env_kwargs')})"
+        )
     seeds = _part_seeds(data.meta)
     n = len(data)
     if n % len(seeds):
@@ -183,7 +185,9 @@ def main() -> None:
     md, stats = table(cf, rules, skills)
     cmd = "MUJOCO_GL=egl .venv/bin/python benchmarks/label_agreement.py " + " ".join(sys.argv[1:])
     if args.dataset:
-        where = f"the {len(cf)} transitions of {args.dataset} ({episodes} episodes), replayed with rule labels"
+        where = (
+            f"the {len(cf)} transitions of {args.dataset} ({episodes} episodes), replayed with rule labels"
+        )
     else:
         where = (
             f"{episodes} episodes (seeds {args.seed}..{args.seed + episodes - 1}), scripted policy with "

@@ -74,7 +74,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scores", required=True, help="test_scores.npy of benchmarks/detect_budget.py")
     ap.add_argument("--names", nargs="+", required=True, help="the score variants, in the file's order")
     ap.add_argument("--seed", type=int, default=0, help="the split's seed (detect_budget's --seed)")
-    ap.add_argument("--below", type=float, default=0.5, help="leave out pairs whose own ROC AUC is below this")
+    ap.add_argument(
+        "--below", type=float, default=0.5, help="leave out pairs whose own ROC AUC is below this"
+    )
     ap.add_argument("--out", type=Path, default=None, help="markdown file to write")
     a = ap.parse_args(argv)
     data = TransitionDataset.load(a.data)

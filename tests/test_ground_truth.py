@@ -247,6 +247,7 @@ def test_constraint_forces_are_a_fresh_solve_that_leaves_the_trajectory_alone():
         sim = env.sim
         seen = []
         if solve:
+
             def check():
                 ref = copy.copy(sim.data)  # an independent MjData at the same state
                 mujoco.mj_forward(sim.model, ref)
