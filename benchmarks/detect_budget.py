@@ -34,6 +34,14 @@ from elden_kitchen.agent.model import EnsembleDynamics
 from elden_kitchen.agent.training import EncodedData, Trainer
 
 
+def score_variant_on(elden: Elden, variant: str, val: TransitionDataset, test: TransitionDataset):
+    """(metrics, test scores) of one `--scores` variant of a trained ELDEN model (`attn`: the Attn
+    baseline read from the same model)."""
+    method = Attn.sharing(elden) if variant == "attn" else elden.with_score(variant)
+    sv, st = method.dataset_scores(val), method.dataset_scores(test)
+    return evaluate_detection(sv, val.deps, st, test.deps, method.threshold), st
+
+
 def score_saved(args: argparse.Namespace, data: TransitionDataset) -> None:
     """Score a saved model (`--load`) with each `--scores` variant on `--data`'s validation/test split."""
     model = EnsembleDynamics.load(args.load)
@@ -43,10 +51,7 @@ def score_saved(args: argparse.Namespace, data: TransitionDataset) -> None:
     elden.model = model
     elden.eval()
     for variant in args.scores:
-        method = Attn.sharing(elden) if variant == "attn" else elden.with_score(variant)
-        m = evaluate_detection(
-            method.dataset_scores(val), val.deps, method.dataset_scores(test), test.deps, method.threshold
-        )
+        m, _ = score_variant_on(elden, variant, val, test)
         row = {"model": str(args.load), "score": variant, "roc_auc": m.roc_auc, "f1": m.f1, "precision": m.precision,
                "recall": m.recall, "pair_roc_auc": m.pair_roc_auc}  # fmt: skip
         print(json.dumps(row), flush=True)
@@ -95,11 +100,8 @@ def main() -> None:
         train_s = time.perf_counter() - t0
         test_scores = {}
         for variant in args.scores:
-            method = Attn.sharing(elden) if variant == "attn" else elden.with_score(variant)
             s0 = time.perf_counter()
-            sv, st = method.dataset_scores(val), method.dataset_scores(test)
-            m = evaluate_detection(sv, val.deps, st, test.deps, method.threshold)
-            test_scores[variant] = st
+            m, test_scores[variant] = score_variant_on(elden, variant, val, test)
             rows.append(
                 {"batches": done, "score": variant, "roc_auc": m.roc_auc, "f1": m.f1, "precision": m.precision,
                  "recall": m.recall, "pair_roc_auc": m.pair_roc_auc, "train_seconds": train_s,

@@ -83,6 +83,7 @@ def replay_dataset(path: str, random_fraction: float) -> tuple[np.ndarray, np.nd
     """(counterfactual labels, rule labels, skill names, episodes, seconds) of a chunked dataset."""
     from elden_kitchen.agent.collect import collect
     from elden_kitchen.agent.data import TransitionDataset
+    from elden_kitchen.kitchen_skills import SKILL_NAMES
 
     data = TransitionDataset.load(path)
     if data.meta.get("env_kwargs", {}).get("labels") != "counterfactual":
@@ -107,8 +108,7 @@ def replay_dataset(path: str, random_fraction: float) -> tuple[np.ndarray, np.nd
                 "fraction it was collected with (--random-fraction), or collect it again with this package"
             )
         rules.append(d.deps)
-    names = gym.make("elden_kitchen/Kitchen-v0").unwrapped.skill_names
-    skills = [names[int(a)] for a in data.action]
+    skills = [SKILL_NAMES[int(a)] for a in data.action]
     episodes = len(np.unique(data.episode))
     return data.deps.astype(bool), np.concatenate(rules).astype(bool), skills, episodes, time.time() - t0
 

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from elden_kitchen.agent.data import TransitionDataset
+from elden_kitchen.agent.detection import DetectionConfig
 from elden_kitchen.agent.metrics import edge_mask, roc_auc
 
 
@@ -34,6 +35,8 @@ def report(name: str, scores: np.ndarray, labels: np.ndarray, names: list[str], 
     pooled = pooled_auc(scores, labels, base)
     total_pos = int(labels[:, base].sum())
     rows = []
+    weak = base.copy()  # every pair but those whose own ROC AUC is below `below`
+    dropped = []
     for j in range(n):
         for i in range(n + 1):
             if i == j:
@@ -41,20 +44,15 @@ def report(name: str, scores: np.ndarray, labels: np.ndarray, names: list[str], 
             y = labels[:, j, i].astype(bool)
             if not y.any():
                 continue
+            pair = f"{names[j]} <- {names[i]}"
             own = roc_auc(scores[:, j, i], y) if not y.all() else float("nan")
+            if own < below:  # NaN (a pair with no negatives) compares False: kept
+                weak[j, i] = False
+                dropped.append(pair)
             keep = base.copy()
             keep[j, i] = False
-            rows.append((pooled_auc(scores, labels, keep) - pooled, f"{names[j]} <- {names[i]}", y.mean(), own,
-                         y.sum() / total_pos))  # fmt: skip
+            rows.append((pooled_auc(scores, labels, keep) - pooled, pair, y.mean(), own, y.sum() / total_pos))
     rows.sort(key=lambda r: -r[0])
-    weak = base.copy()
-    dropped = []
-    for j in range(n):
-        for i in range(n + 1):
-            y = labels[:, j, i].astype(bool)
-            if i != j and y.any() and not y.all() and roc_auc(scores[:, j, i], y) < below:
-                weak[j, i] = False
-                dropped.append(f"{names[j]} <- {names[i]}")
     lines = [
         f"### {name}\n",
         f"Pooled ROC AUC {pooled:.3f} over {int(base.sum())} pairs x {len(labels)} test transitions "
@@ -80,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="markdown file to write")
     a = ap.parse_args(argv)
     data = TransitionDataset.load(a.data)
-    _, _, test = data.split((0.8, 0.1, 0.1), seed=a.seed)
+    _, _, test = data.split(DetectionConfig().split, seed=a.seed)  # eval-detection's split
     scores = np.load(a.scores)
     if scores.ndim == 3:
         scores = scores[None]
