@@ -151,7 +151,13 @@ def collect(
                     action = e.action_space.sample()
                     n_random += 1
                 next_obs, _, terminated, truncated, info = e.step(action)
-                deps = np.asarray(info.get("local_dependencies"), dtype=bool)
+                if "local_dependencies" not in info:
+                    raise DatasetError(
+                        "the env reports no info['local_dependencies'] (e.g. a kitchen env made with "
+                        "labels='none'); a detection dataset needs them: collect with labels='rules' "
+                        "or 'counterfactual'"
+                    )
+                deps = np.asarray(info["local_dependencies"], dtype=bool)
                 if deps.shape != (n, n + 1):
                     raise DatasetError(
                         f"info['local_dependencies'] must have shape ({n}, {n + 1}) (child x parents "

@@ -16,6 +16,8 @@
   on each layout, from the CPU time of every env step of the in-process run (`lockstep_model`): a
   vector step lasts as long as its slowest worker, so the spread of skill durations, not the
   workers' overhead, caps the speed-up; one process per env lets the kernel even it out.
+- labels="none" (the kitchen envs `elden-kitchen train` makes): random skills in turns with the
+  default rule labels, the time ratio (the dependency tracker's share).
 - reset: `env.reset()` time, median and max over episodes.
 - KitchenLowLevel-v0: control steps/s with random actions and its env / physics-only ratio.
 
@@ -87,9 +89,12 @@ class Probe:
         return total, steps
 
 
-def skills(mode: str, n: int, seed: int, probe: bool = False) -> tuple[float, int, Probe | None]:
-    """(env.step seconds, skills, probe) of `n` Kitchen-v0 skills: "mix" (scripted + 20 % random) or "random"."""
-    env = gym.make(KITCHEN)
+def skills(
+    mode: str, n: int, seed: int, probe: bool = False, labels: str = "rules"
+) -> tuple[float, int, Probe | None]:
+    """(env.step seconds, skills, probe) of `n` Kitchen-v0 skills: "mix" (scripted + 20 % random) or
+    "random", on an env made with `labels`."""
+    env = gym.make(KITCHEN, labels=labels)
     base = env.unwrapped
     policy = base.make_scripted_policy()
     rng = np.random.default_rng(seed)
@@ -243,6 +248,18 @@ def main() -> None:
             f"  physics-only time of the same {steps} steps (bare mj_step on the visited states): "
             f"{physics:.2f} s ({physics / steps * 1e6:.1f} us per step) -> env / physics = {busy / physics:.2f}x"
         )
+
+    # labels="none" (training's kitchen envs): the same random skills, in turns with the rule labels
+    turns = {"rules": 0.0, "none": 0.0}
+    chunk = max(args.skills // 4, 1)
+    for k in range(4):
+        for labels in turns:
+            turns[labels] += skills("random", chunk, args.seed + k, labels=labels)[0]
+    print(
+        f"  labels='none' (no dependency tracker), random skills, 4 x {chunk} in turns with the rule labels: "
+        f"{4 * chunk / turns['none']:7.1f} vs {4 * chunk / turns['rules']:7.1f} skill steps/s "
+        f"({turns['none'] / turns['rules']:.3f}x the time)"
+    )
 
     r = resets(args.resets, args.seed)
     print(

@@ -42,10 +42,10 @@ def _step(env, action):
 
 def test_labels_argument_is_validated_with_one_clear_error():
     with pytest.raises(
-        ConfigError, match=r"labels must be 'rules'.*or 'counterfactual'.*got 'counterfactuals'"
+        ConfigError, match=r"labels must be 'rules'.*'counterfactual'.*or 'none'.*got 'counterfactuals'"
     ):
         gym.make("elden_kitchen/Kitchen-v0", labels="counterfactuals")
-    with pytest.raises(ConfigError, match="KitchenLowLevel-v0 has rule labels only"):
+    with pytest.raises(ConfigError, match=r"KitchenLowLevel-v0 has rule labels \(labels='rules'\) or none"):
         gym.make("elden_kitchen/KitchenLowLevel-v0", labels="counterfactual")
 
 

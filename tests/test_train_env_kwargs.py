@@ -3,6 +3,7 @@ argument) is trained, saved, evaluated and recorded on the env made with those a
 
 import json
 
+import numpy as np
 import pytest
 
 pytest.importorskip("stable_baselines3")
@@ -82,3 +83,32 @@ def test_bad_env_kwargs_are_one_error_line_and_write_nothing(tmp_path, capsys, p
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "error:" in err[0] and says in err[0], err
     assert not out.exists()
+
+
+def test_kitchen_training_makes_its_envs_without_labels_unless_something_reads_them():
+    from elden_kitchen.agent.explore.config import RESUMABLE_CHANGES
+    from elden_kitchen.agent.explore.train import make_venv
+    from elden_kitchen.commands.train import Config
+    from elden_kitchen.errors import ConfigError
+
+    kitchen = "elden_kitchen/Kitchen-v0"
+    assert Config(env=kitchen, out="").ground_truth is False
+    assert Config(env=kitchen, out="", graph_rrd=True).ground_truth is True
+    assert Config(env="elden_kitchen/Thawing-v0", out="").ground_truth is True
+    with pytest.raises(ConfigError, match="--graph-rrd logs the graphs beside the envs' ground truth"):
+        Config(env=kitchen, out="", graph_rrd=True, ground_truth=False)
+    # the library's default keeps the labels; a run saved before the field had them too, and the
+    # field may change on resume (it does not change the trajectories)
+    cfg = TrainConfig(env=kitchen, method="none", n_envs=2, workers=1)
+    assert cfg.ground_truth is True and "ground_truth" in RESUMABLE_CHANGES
+    old = {k: v for k, v in cfg.to_dict().items() if k != "ground_truth"}
+    assert TrainConfig.from_dict(old).ground_truth is True
+    for truth, kwargs, labelled in ((True, (), True), (False, (), False), (False, ("labels=rules",), True)):
+        venv = make_venv(cfg.replace(ground_truth=truth, env_kwargs=kwargs))
+        try:
+            venv.reset()
+            venv.step_async(np.zeros(2, dtype=np.int64))
+            *_, infos = venv.step_wait()
+            assert all(("local_dependencies" in i) == labelled for i in infos), (truth, kwargs)
+        finally:
+            venv.close()

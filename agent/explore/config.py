@@ -42,10 +42,13 @@ Method = Literal["elden", "curiosity", "disagreement", "cai", "none"]
 METHODS: tuple[str, ...] = typing.get_args(Method)
 
 # Fields that may change when a run resumes: the budget, how it is watched, and how the work is spread
-# (workers, overlap_updates: the results are the same either way). A new budget also
+# (workers, overlap_updates; ground_truth, which only decides whether the envs report labels: the
+# results are the same either way). A new budget also
 # moves the end of the partial-derivative penalty's annealing window (it is a fraction of the run's
 # dynamics updates), so only an unchanged budget resumes bit for bit.
-RESUMABLE_CHANGES = frozenset({"steps", "progress", "resume", "out", "workers", "overlap_updates"})
+RESUMABLE_CHANGES = frozenset(
+    {"steps", "progress", "resume", "out", "workers", "overlap_updates", "ground_truth"}
+)
 
 
 # Fields added after runs were first saved, with the value that reproduces a run saved before them
@@ -62,6 +65,7 @@ ADDED_FIELDS: dict[str, Any] = {
     "dyn_penalty_every": 1,
     "per_priority": "after",
     "env_kwargs": (),
+    "ground_truth": True,
 }
 
 
@@ -108,6 +112,15 @@ class TrainConfig:
             "keyword arguments of the env, KEY=VALUE each (VALUE read as JSON, else a string), e.g. "
             "task=butter_in_pot for a rung of Kitchen-v0's task ladder; evaluate and record make the "
             "run's env the same way"
+        ),
+    )
+    ground_truth: bool = field(
+        default=True,
+        metadata=_help(
+            "make the envs with their ground-truth labels (info['local_dependencies']), which training "
+            "never reads (only rollout hooks, e.g. --graph-rrd, do); False: the envs are made with "
+            "labels='none' (the kitchen envs' argument: no dependency tracker, ~0.94x the time per "
+            "skill, the same trajectories) unless env_kwargs set labels"
         ),
     )
     method: Method = field(

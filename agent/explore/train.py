@@ -100,8 +100,12 @@ def make_venv(config: TrainConfig, setup_modules: Sequence[str] = ()) -> DummyVe
     (DummyVecEnv) with config.workers 1, else in that many worker processes (WorkerVecEnv, which
     imports `setup_modules` once for all its workers)."""
 
+    kwargs = config.env_kwargs_map
+    if not config.ground_truth:  # training reads no labels: an env that can skip them does
+        kwargs = {"labels": "none", **kwargs}
+
     def factory() -> Any:
-        env = make_env(config.env, config.env_kwargs_map)
+        env = make_env(config.env, kwargs)
         if config.policy_obs == "features" and hasattr(env.unwrapped, "factor_spec"):
             env = PolicyExtras(env)  # (an env without a factor spec is refused below)
         return Monitor(env)

@@ -104,6 +104,15 @@ class Config(TrainConfig):
             "kitchen envs, 1 (in this process) for the grid worlds"
         },
     )
+    ground_truth: bool | None = field(  # type: ignore[assignment]
+        default=None,
+        metadata={
+            "help": "make the envs with their ground-truth labels (info['local_dependencies']); training "
+            "never reads them. Default: on with --graph-rrd (it logs the graphs beside them) and for "
+            "the grid worlds; off for the kitchen envs, made with labels='none' (no dependency tracker, "
+            "~0.94x the time per skill, the same trajectories) unless --env-kwargs sets labels"
+        },
+    )
     graph_rrd: bool = field(
         default=False,
         metadata={
@@ -114,6 +123,12 @@ class Config(TrainConfig):
     def __post_init__(self) -> None:
         if self.workers == 0:
             object.__setattr__(self, "workers", default_workers(self.env))
+        if self.ground_truth is None:
+            object.__setattr__(self, "ground_truth", self.graph_rrd or self.env not in KITCHEN_ENVS)
+        elif self.graph_rrd and not self.ground_truth:
+            raise ConfigError(
+                "--graph-rrd logs the graphs beside the envs' ground truth: drop --no-ground-truth"
+            )
         agent_errors_as_config_errors(super().__post_init__)()
         check_seed(self.seed)
         check_output_folder(self.run_dir())

@@ -21,9 +21,10 @@ from ..sim import KitchenSim
 from ..task import STAGES, Predicates, check_task, normalized_stage, reward, reward_terms, task_success
 
 _RENDER_CAMERAS = ("overview", "front", "stove/stove_close")
-LABELS = ("rules", "counterfactual")
-"""What `info["local_dependencies"]` means: "rules" (the fast default, `elden_kitchen.dependencies`) or
-"counterfactual" (re-simulated interventions, `elden_kitchen.counterfactual`)."""
+LABELS = ("rules", "counterfactual", "none")
+"""What `info["local_dependencies"]` means: "rules" (the fast default, `elden_kitchen.dependencies`),
+"counterfactual" (re-simulated interventions, `elden_kitchen.counterfactual`), or "none" (no labels:
+the key is absent and the dependency tracker does not run)."""
 # An object whose body is this far below the counter top has left the counter: the arm (based on the
 # counter) cannot reach it there, so the task can no longer be solved.
 OFF_COUNTER_DROP = 0.05  # [m]
@@ -42,7 +43,9 @@ class KitchenEnvConfig:
         and state machines of the skill, `elden_kitchen.dependencies`) or "counterfactual" (Kitchen-v0
         only: the skill re-run from the saved pre-step state with each parent intervened on,
         `elden_kitchen.counterfactual`; about 30 re-runs per step, the rule labels then in
-        `info["local_dependencies_rules"]`)
+        `info["local_dependencies_rules"]`), or "none": no `info["local_dependencies"]` at all, and
+        the dependency tracker does not run at the control steps (~6 % of a skill step's time), for
+        training runs that never read the ground truth; trajectories are the same either way
     render_size: (height, width) of `render()` frames [px]
     render_camera: camera of `render()`: "overview", "front" or "stove/stove_close"
     task: the rung of the task ladder whose goal pays and ends the episode (`elden_kitchen.task.TASKS`);
@@ -61,8 +64,8 @@ class KitchenEnvConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.labels, str) or self.labels not in LABELS:
             raise ConfigError(
-                f"labels must be 'rules' (the fast default) or 'counterfactual' (re-simulated "
-                f"interventions, ~30x a step's cost), got {self.labels!r}"
+                f"labels must be 'rules' (the fast default), 'counterfactual' (re-simulated "
+                f"interventions, ~30x a step's cost) or 'none' (no ground truth), got {self.labels!r}"
             )
         check_task(self.task)
         for name, cls in (("cooking", CookingParams), ("layout", LayoutParams)):
@@ -85,6 +88,11 @@ class KitchenEnvConfig:
             if not isinstance(v, bool | np.bool_):
                 raise ConfigError(f"{name} must be True or False, got {type(v).__name__} {v!r}")
             object.__setattr__(self, name, bool(v))
+        if self.labels == "none" and self.variable_level:
+            raise ConfigError(
+                "variable_level=True refines the dependency labels, and labels='none' makes none: "
+                "pass labels='rules' (or 'counterfactual') with it"
+            )
         size = self.render_size
         if (
             not isinstance(size, tuple | list)
@@ -128,8 +136,10 @@ class _KitchenBase(gym.Env):
         self.observation_space = self.factor_spec.observation_space()
         self._low = {f.name: f.low.astype(np.float32) for f in self.factor_spec.factors}
         self._high = {f.name: f.high.astype(np.float32) for f in self.factor_spec.factors}
-        self._tracker = DependencyTracker(self.sim)
-        self.sim.step_callbacks.append(self._tracker.observe)
+        self._tracker: DependencyTracker | None = None  # labels="none": nothing to track
+        if config.labels != "none":
+            self._tracker = DependencyTracker(self.sim)
+            self.sim.step_callbacks.append(self._tracker.observe)
         self.control_callbacks: list = []
         """Called after every control step (a `sim.step` call); e.g. the rerun recorder."""
         self.sim.step_callbacks.append(self._control_step)
@@ -206,14 +216,14 @@ class _KitchenBase(gym.Env):
     def _info(
         self,
         pred: Predicates | None,
-        deps: np.ndarray,
+        deps: np.ndarray | None,
         flats: tuple[np.ndarray, np.ndarray] | None = None,
         error: str | None = None,
     ) -> dict:
         """The one info builder of both envs (reset, step, physics error).
 
         pred: the predicates now (None after a physics error: every stage False, failed, no reward);
-        deps: the factor-level dependency matrix; flats: the flat observations before and after, for
+        deps: the factor-level dependency matrix (None with labels="none": no entry); flats: the flat observations before and after, for
         the variable-level matrix; error: the physics error's message (first key, `physics_error`)."""
         info: dict[str, Any] = {} if error is None else {"physics_error": error}
         task = self.config.task
@@ -222,15 +232,18 @@ class _KitchenBase(gym.Env):
         info["success"] = bool(pred is not None and task_success(pred, task))
         info["failure"] = bool(pred.failed) if pred is not None else True
         info["reward_terms"] = reward_terms(pred, task)
-        info["local_dependencies"] = deps
+        if deps is not None:
+            info["local_dependencies"] = deps
         if pred is not None:
             info["sim_time"] = float(self.sim.time)
         info["objects_off_counter"] = []
-        if self.config.variable_level and flats is not None:
+        if self.config.variable_level and flats is not None and deps is not None:
             info["local_dependencies_variables"] = variable_level(deps, self.factor_spec, *flats)
         return info
 
-    def _no_dependencies(self) -> np.ndarray:
+    def _no_dependencies(self) -> np.ndarray | None:
+        if self._tracker is None:
+            return None
         n = self.factor_spec.n_factors
         return np.zeros((n, n + 1), dtype=bool)
 
@@ -247,7 +260,7 @@ class _KitchenBase(gym.Env):
     def _finish(
         self,
         obs_before: dict[str, np.ndarray],
-        labels: Callable[[], tuple[np.ndarray, dict[str, Any]]],
+        labels: Callable[[], tuple[np.ndarray | None, dict[str, Any]]],
         what: str,
     ) -> tuple:
         """The step's tail, shared by both envs: observe, label (`labels()`: the dependency matrix and
@@ -255,7 +268,7 @@ class _KitchenBase(gym.Env):
         obs = self._observe()
         if not all(np.isfinite(v).all() for v in obs.values()):
             return self._physics_error(PhysicsError(f"non-finite state after {what}"), obs_before)
-        deps, extra = labels()
+        deps, extra = labels()  # deps None with labels="none"
         pred = self.sim.predicates
         info = self._info(pred, deps, (self.factor_spec.flatten(obs_before), self.factor_spec.flatten(obs)))
         info.update(extra)
@@ -417,7 +430,8 @@ class KitchenEnv(_KitchenBase):
     toggle also read the stove's latch, which picks the end of the rocker to press, so `eef <- stove`
     and, for a toggle that moved the rocker, `switch <- stove`), and the cooking state machines (melt <- pot, stove, switch;
     cook <- butter, pot, stove, switch; stove <- switch). Self edges are False. With
-    `variable_level=True`, `local_dependencies_variables` (D, D + 1) too. After a MuJoCo instability
+    `variable_level=True`, `local_dependencies_variables` (D, D + 1) too. With `labels="none"` neither
+    is there (nothing else changes). After a MuJoCo instability
     the episode ends with `info["physics_error"]`; `reset()` starts cleanly.
 
     ## Counterfactual labels (`labels="counterfactual"`)
@@ -437,7 +451,7 @@ class KitchenEnv(_KitchenBase):
 
     ## Arguments
     See `KitchenEnvConfig`: `cooking`, `layout`, `end_on_failure`, `variable_level`, `labels`
-    ("rules" or "counterfactual"), `render_size`, `render_camera`, `task`; and
+    ("rules", "counterfactual" or "none"), `render_size`, `render_camera`, `task`; and
     `render_mode=None | "rgb_array"`. Unknown keywords (and an unknown task), and values of the wrong type (`cooking`/`layout` take their params dataclass or a dict of its fields, the flags real bools,
     `render_size` two whole pixel counts), raise `ConfigError` naming what is valid. Invalid actions
     (outside [0, 8], non-integer, NaN) raise `InvalidActionError`.
@@ -481,6 +495,9 @@ class KitchenEnv(_KitchenBase):
       (`KitchenSim.constraint_forces`). Trajectories, observations and rewards are bit for bit
       unchanged; 18 label entries in 16 of the 578 steps of `benchmarks/golden.py` changed, and
       the labels are the same in every process.
+    - v0, `labels="none"` (issue 13): no `info["local_dependencies"]` and no dependency tracker at the
+      control steps, for runs that do not read the ground truth (`elden-kitchen train` without
+      `--graph-rrd`); observations, rewards and trajectories are those of the default labels.
     """
 
     ENV_ID = "Kitchen-v0"
@@ -567,15 +584,17 @@ class KitchenEnv(_KitchenBase):
         assert self._last_obs is not None
         obs_before = self._last_obs
         before = self.sim.get_state() if self._labeller is not None else None
-        self._tracker.begin()
+        tracker = self._tracker
+        if tracker is not None:
+            tracker.begin()
         try:
             report = self.skills.perform(index)
         except PhysicsError as err:
             return self._physics_error(err, obs_before)
 
-        def labels() -> tuple[np.ndarray, dict[str, Any]]:
+        def labels() -> tuple[np.ndarray | None, dict[str, Any]]:
             # The skill reports what its goal read (targets) and moved besides the hand (carried).
-            deps = rules = self._tracker.matrix(report.targets, carried=report.carried)
+            deps = rules = None if tracker is None else tracker.matrix(report.targets, carried=report.carried)
             extra: dict[str, Any] = {}
             if self._labeller is not None and before is not None:
                 deps = self._labeller.label(before, index, obs_before).matrix
@@ -623,6 +642,7 @@ class KitchenLowLevelEnv(_KitchenBase):
     - v0, hardening revision: as Kitchen-v0's; wrong-shaped or non-numeric actions raise
       `InvalidActionError` (a (2, 2) action used to be flattened and run).
     - v0, contact forces of the rule labels: as Kitchen-v0's (solved at the labelled control step).
+    - v0, `labels="none"`: as Kitchen-v0's.
     """
 
     ENV_ID = "KitchenLowLevel-v0"
@@ -631,10 +651,10 @@ class KitchenLowLevelEnv(_KitchenBase):
         from ..kitchen_skills import KitchenSkills
 
         config = KitchenEnvConfig.from_kwargs("KitchenLowLevel-v0", kwargs)
-        if config.labels != "rules":
+        if config.labels == "counterfactual":
             raise ConfigError(
-                "KitchenLowLevel-v0 has rule labels only (labels='rules'); counterfactual labels re-run "
-                "Kitchen-v0's skills: use elden_kitchen/Kitchen-v0"
+                "KitchenLowLevel-v0 has rule labels (labels='rules') or none (labels='none'); "
+                "counterfactual labels re-run Kitchen-v0's skills: use elden_kitchen/Kitchen-v0"
             )
         if (
             isinstance(max_speed, bool)
@@ -692,7 +712,9 @@ class KitchenLowLevelEnv(_KitchenBase):
         a = np.clip(a, -1.0, 1.0)
         obs_before = self._last_obs
         c = self.skills.controller
-        self._tracker.begin()
+        tracker = self._tracker
+        if tracker is not None:
+            tracker.begin()
         lo, hi = c.arm.gripper_range
         try:
             # Integrate the commanded velocity on the target, kept within a step of the reference so a
@@ -702,4 +724,6 @@ class KitchenLowLevelEnv(_KitchenBase):
             c.track(self._target, self._yaw, lo + (a[3] + 1.0) / 2.0 * (hi - lo))
         except PhysicsError as err:
             return self._physics_error(err, obs_before)
-        return self._finish(obs_before, lambda: (self._tracker.matrix(), {}), "the step")
+        return self._finish(
+            obs_before, lambda: (None if tracker is None else tracker.matrix(), {}), "the step"
+        )
