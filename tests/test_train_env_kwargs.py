@@ -85,22 +85,28 @@ def test_bad_env_kwargs_are_one_error_line_and_write_nothing(tmp_path, capsys, p
     assert not out.exists()
 
 
-def test_kitchen_training_makes_its_envs_without_labels_unless_something_reads_them():
+def test_kitchen_training_makes_its_envs_without_labels_unless_something_reads_them(tmp_path):
     from elden_kitchen.agent.explore.config import RESUMABLE_CHANGES
     from elden_kitchen.agent.explore.train import make_venv
     from elden_kitchen.commands.train import Config
-    from elden_kitchen.errors import ConfigError
 
     kitchen = "elden_kitchen/Kitchen-v0"
     assert Config(env=kitchen, out="").ground_truth is False
     assert Config(env=kitchen, out="", graph_rrd=True).ground_truth is True
     assert Config(env="elden_kitchen/Thawing-v0", out="").ground_truth is True
-    with pytest.raises(ConfigError, match="--graph-rrd logs the graphs beside the envs' ground truth"):
-        Config(env=kitchen, out="", graph_rrd=True, ground_truth=False)
-    # the library's default keeps the labels; a run saved before the field had them too, and the
-    # field may change on resume (it does not change the trajectories)
+    assert Config(env=kitchen, out="", graph_rrd=True, ground_truth=False).ground_truth is False
+    # a resumed run keeps its own setting (its envs continue, labels and all): True for a run saved
+    # before the field, whatever the kitchen's default is now; the field cannot change on resume
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "checkpoint.pt").write_bytes(b"")
+    for saved, expect in (({}, True), ({"ground_truth": False}, False), ({"ground_truth": True}, True)):
+        (run / "config.json").write_text(json.dumps({"env": kitchen, **saved}))
+        assert Config(env=kitchen, out=str(run), resume=True).ground_truth is expect
+    assert "ground_truth" not in RESUMABLE_CHANGES
+    # the library's default keeps the labels, as a run saved before the field had them
     cfg = TrainConfig(env=kitchen, method="none", n_envs=2, workers=1)
-    assert cfg.ground_truth is True and "ground_truth" in RESUMABLE_CHANGES
+    assert cfg.ground_truth is True
     old = {k: v for k, v in cfg.to_dict().items() if k != "ground_truth"}
     assert TrainConfig.from_dict(old).ground_truth is True
     for truth, kwargs, labelled in ((True, (), True), (False, (), False), (False, ("labels=rules",), True)):

@@ -42,13 +42,10 @@ Method = Literal["elden", "curiosity", "disagreement", "cai", "none"]
 METHODS: tuple[str, ...] = typing.get_args(Method)
 
 # Fields that may change when a run resumes: the budget, how it is watched, and how the work is spread
-# (workers, overlap_updates; ground_truth, which only decides whether the envs report labels: the
-# results are the same either way). A new budget also
+# (workers, overlap_updates: the results are the same either way). A new budget also
 # moves the end of the partial-derivative penalty's annealing window (it is a fraction of the run's
 # dynamics updates), so only an unchanged budget resumes bit for bit.
-RESUMABLE_CHANGES = frozenset(
-    {"steps", "progress", "resume", "out", "workers", "overlap_updates", "ground_truth"}
-)
+RESUMABLE_CHANGES = frozenset({"steps", "progress", "resume", "out", "workers", "overlap_updates"})
 
 
 # Fields added after runs were first saved, with the value that reproduces a run saved before them
@@ -120,7 +117,8 @@ class TrainConfig:
             "make the envs with their ground-truth labels (info['local_dependencies']), which training "
             "never reads (only rollout hooks, e.g. --graph-rrd, do); False: the envs are made with "
             "labels='none' (the kitchen envs' argument: no dependency tracker, ~0.94x the time per "
-            "skill, the same trajectories) unless env_kwargs set labels"
+            "skill, the same trajectories) unless env_kwargs set labels. Fixed for a run: a resumed "
+            "run continues its envs' episodes, labels and all"
         ),
     )
     method: Method = field(

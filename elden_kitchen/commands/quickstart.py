@@ -23,11 +23,11 @@ from ..agent.explore.config import Method
 from ..errors import ConfigError, require
 from .checks import check_output_folder, check_seed
 from .train import (
-    KITCHEN_ENVS,
     SETUP_MODULES,
     agent_errors_as_config_errors,
     check_env,
     check_env_kwargs,
+    default_ground_truth,
     default_workers,
     rounding_note,
 )
@@ -167,7 +167,7 @@ def run(config: Config) -> int:
         steps=steps, out=out, resume=True, progress=config.progress, checkpoint_every=every,
         n_steps=config.preset.n_steps, batch_size=config.preset.batch_size,
         workers=default_workers(config.env),
-        ground_truth=config.env not in KITCHEN_ENVS,  # the kitchen's labels: nothing here reads them
+        ground_truth=default_ground_truth(config.env, Path(out), resume=True),  # nothing here reads labels
     )  # fmt: skip
     check_env_kwargs(tc.env, tc.env_kwargs_map)
     print(f"training {config.method} on {tc.env_label} for {steps} steps -> {out}")

@@ -94,6 +94,19 @@ def default_workers(env_id: str) -> int:
     return per_core() if env_id in KITCHEN_ENVS else 1
 
 
+def default_ground_truth(env_id: str, out: Path, resume: bool, reads_labels: bool = False) -> bool:
+    """`TrainConfig.ground_truth` when the user gives none: a resumed run's own (its envs continue, labels
+    and all; True for a run saved before the field), else on where something reads the labels or the
+    env is not a kitchen env (the grid worlds' labels cost nothing), off for the kitchen envs."""
+    saved = out / "config.json"
+    if resume and (out / "checkpoint.pt").is_file() and saved.is_file():
+        try:
+            return bool(json.loads(saved.read_text()).get("ground_truth", True))
+        except (ValueError, AttributeError):
+            pass  # unreadable: the resume reports the folder's state
+    return reads_labels or env_id not in KITCHEN_ENVS
+
+
 @dataclass(frozen=True)
 class Config(TrainConfig):
     env: str = field(default=DEFAULT_ENV, metadata={"help": "registered env id (elden_kitchen/...)"})
@@ -108,9 +121,10 @@ class Config(TrainConfig):
         default=None,
         metadata={
             "help": "make the envs with their ground-truth labels (info['local_dependencies']); training "
-            "never reads them. Default: on with --graph-rrd (it logs the graphs beside them) and for "
-            "the grid worlds; off for the kitchen envs, made with labels='none' (no dependency tracker, "
-            "~0.94x the time per skill, the same trajectories) unless --env-kwargs sets labels"
+            "never reads them. Default: a resumed run's own setting; else on with --graph-rrd (it logs "
+            "the graphs beside them; without labels it logs the graphs alone) and for the grid "
+            "worlds, off for the kitchen envs, made with labels='none' (no dependency tracker, ~0.94x "
+            "the time per skill, the same trajectories) unless --env-kwargs sets labels"
         },
     )
     graph_rrd: bool = field(
@@ -124,10 +138,10 @@ class Config(TrainConfig):
         if self.workers == 0:
             object.__setattr__(self, "workers", default_workers(self.env))
         if self.ground_truth is None:
-            object.__setattr__(self, "ground_truth", self.graph_rrd or self.env not in KITCHEN_ENVS)
-        elif self.graph_rrd and not self.ground_truth:
-            raise ConfigError(
-                "--graph-rrd logs the graphs beside the envs' ground truth: drop --no-ground-truth"
+            object.__setattr__(
+                self,
+                "ground_truth",
+                default_ground_truth(self.env, self.run_dir(), self.resume, self.graph_rrd),
             )
         agent_errors_as_config_errors(super().__post_init__)()
         check_seed(self.seed)
