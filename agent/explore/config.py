@@ -116,7 +116,7 @@ class TrainConfig:
         metadata=_help(
             "make the envs with their ground-truth labels (info['local_dependencies']), which training "
             "never reads (only rollout hooks, e.g. --graph-rrd, do); False: the envs are made with "
-            "labels='none' (the kitchen envs' argument: no dependency tracker, ~0.94x the time per "
+            "labels='none' (the kitchen envs' argument: no dependency tracker, 0.92-0.98x the time per "
             "skill, the same trajectories) unless env_kwargs set labels. Fixed for a run: a resumed "
             "run continues its envs' episodes, labels and all"
         ),

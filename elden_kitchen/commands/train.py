@@ -123,7 +123,7 @@ class Config(TrainConfig):
             "help": "make the envs with their ground-truth labels (info['local_dependencies']); training "
             "never reads them. Default: a resumed run's own setting; else on with --graph-rrd (it logs "
             "the graphs beside them; without labels it logs the graphs alone) and for the grid "
-            "worlds, off for the kitchen envs, made with labels='none' (no dependency tracker, ~0.94x "
+            "worlds, off for the kitchen envs, made with labels='none' (no dependency tracker, 0.92-0.98x "
             "the time per skill, the same trajectories) unless --env-kwargs sets labels"
         },
     )

@@ -44,7 +44,7 @@ class KitchenEnvConfig:
         only: the skill re-run from the saved pre-step state with each parent intervened on,
         `elden_kitchen.counterfactual`; about 30 re-runs per step, the rule labels then in
         `info["local_dependencies_rules"]`), or "none": no `info["local_dependencies"]` at all, and
-        the dependency tracker does not run at the control steps (~6 % of a skill step's time), for
+        the dependency tracker does not run at the control steps (0.92-0.98x the time per skill), for
         training runs that never read the ground truth; trajectories are the same either way
     render_size: (height, width) of `render()` frames [px]
     render_camera: camera of `render()`: "overview", "front" or "stove/stove_close"
@@ -223,8 +223,8 @@ class _KitchenBase(gym.Env):
         """The one info builder of both envs (reset, step, physics error).
 
         pred: the predicates now (None after a physics error: every stage False, failed, no reward);
-        deps: the factor-level dependency matrix (None with labels="none": no entry); flats: the flat observations before and after, for
-        the variable-level matrix; error: the physics error's message (first key, `physics_error`)."""
+        deps: the factor-level dependency matrix (None with labels="none": no entry); flats: the flat
+        observations before and after, for the variable-level matrix; error: the physics error's message (first key, `physics_error`)."""
         info: dict[str, Any] = {} if error is None else {"physics_error": error}
         task = self.config.task
         info["stages"] = pred.stages() if pred is not None else {s: False for s in STAGES}
