@@ -329,6 +329,19 @@ def dependency_graph(scores: Tensor, epsilon: float) -> Tensor:
     return scores >= epsilon
 
 
+def graph_disagreement_rows(graph: Tensor, exclude_self: bool = True) -> Tensor:
+    """`graph_disagreement` split into the child rows it comes from: (B, E, N, N+1) -> (B, N), each
+    row's summed member variance over the same entries' count, so the rows sum to
+    `graph_disagreement` (up to rounding). Which factors' dependencies the members dispute."""
+    g = graph.to(torch.get_default_dtype())
+    e, n, p = g.shape[1], g.shape[2], g.shape[3]
+    var = g.var(dim=1, unbiased=True) if e > 1 else torch.zeros_like(g[:, 0])  # (B, N, N+1)
+    keep = torch.ones(n, p, dtype=torch.bool, device=var.device)
+    if exclude_self:
+        keep &= ~torch.eye(n, p, dtype=torch.bool, device=var.device)
+    return (var * keep).sum(-1) / keep.sum()
+
+
 def graph_disagreement(graph: Tensor, exclude_self: bool = True) -> Tensor:
     """Ensemble disagreement on a binary graph (B, E, N, N+1) -> (B,): per entry the unbiased
     variance over members of the 0/1 votes, averaged over entries (self entries left out when

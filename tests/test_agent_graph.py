@@ -10,6 +10,7 @@ from elden_kitchen.agent.graph import (
     dependency_graph,
     dependency_scores,
     graph_disagreement,
+    graph_disagreement_rows,
     input_jacobian,
     intervention_scores,
     reduce_jacobian,
@@ -109,6 +110,12 @@ def test_graph_and_disagreement():
     assert graph_disagreement(g).tolist() == pytest.approx([2 * 0.5 / 4])
     assert graph_disagreement(g, exclude_self=False).tolist() == pytest.approx([2 * 0.5 / 6])
     assert graph_disagreement(g[:, :1]).tolist() == [0.0]  # one member cannot disagree
+    # by child row: all of it sits in row 0 (the members agree on row 1), and the rows sum to the total
+    assert graph_disagreement_rows(g)[0].tolist() == pytest.approx([2 * 0.5 / 4, 0.0])
+    assert graph_disagreement_rows(g, exclude_self=False)[0].tolist() == pytest.approx([2 * 0.5 / 6, 0.0])
+    rng = torch.Generator().manual_seed(0)
+    many = torch.rand((16, 5, 4, 5), generator=rng) > 0.6
+    assert torch.allclose(graph_disagreement_rows(many).sum(-1), graph_disagreement(many))
 
 
 def test_scores_ignore_the_next_state():

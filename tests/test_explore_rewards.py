@@ -296,7 +296,7 @@ def test_each_factor_network_trains_on_its_own_prioritized_batch():
 def test_the_reward_gate_reads_the_score_forward_and_equals_a_forward_of_its_own():
     """ELDEN's reward takes its uncertainty gate from the outputs of the forward its graph score
     differentiates (no second forward): the same predictions, so the same gate and reward."""
-    from elden_kitchen.agent.explore.rewards import _uncertain_factors, elden_reward
+    from elden_kitchen.agent.explore.rewards import uncertain_factors, elden_reward
     from elden_kitchen.agent.graph import scores_and_outputs
     from elden_kitchen.agent.synthetic import random_transitions
 
@@ -311,8 +311,8 @@ def test_the_reward_gate_reads_the_score_forward_and_equals_a_forward_of_its_own
     scores, raw = scores_and_outputs(m, obs, act)
     assert raw is not None and raw.shape == (cfg.ensemble, 64, spec.n_factors, m.layout.o_max)
     torch.testing.assert_close(m.prediction_from_raw(obs, raw), m.predict(obs, act), rtol=0, atol=0)
-    gate = _uncertain_factors(m, spec, obs, act)
-    assert torch.equal(_uncertain_factors(m, spec, obs, act, raw), gate)
+    gate = uncertain_factors(m, spec, obs, act)
+    assert torch.equal(uncertain_factors(m, spec, obs, act, raw), gate)
     assert 0 < gate.float().mean() < 1 or bool(gate.all())  # a real gate, computed either way
     r, _ = elden_reward(m, obs, act, 0.05)
     assert np.isfinite(r).all() and r.shape == (64,)

@@ -34,7 +34,7 @@ def _off_diagonal(n: int, t: int, device: torch.device) -> Tensor:
     return ~torch.eye(n, t, dtype=torch.bool, device=device)
 
 
-def _uncertain_factors(
+def uncertain_factors(
     model: EnsembleDynamics, spec: SpecView, obs: Any, action: Any, raw: Tensor | None = None
 ) -> Tensor:
     """(B, N) bool: some member predicts a different next value for some variable of the factor.
@@ -104,7 +104,7 @@ def elden_reward(
     """ELDEN's reward; `epsilon` a fixed threshold or a `DensityThreshold` (updated with the batch);
     `parents` which columns of the graph it reads (`graph_reward`)."""
     scores, raw = scores_and_outputs(model, obs, action)  # (B, E, N, T); the score's own forward
-    gate = _uncertain_factors(model, model.spec, obs, action, raw)  # no second forward for the gate
+    gate = uncertain_factors(model, model.spec, obs, action, raw)  # no second forward for the gate
     return graph_reward(scores, gate, epsilon, parents)
 
 
