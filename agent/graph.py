@@ -329,13 +329,18 @@ def dependency_graph(scores: Tensor, epsilon: float) -> Tensor:
     return scores >= epsilon
 
 
+def _member_variance(graph: Tensor) -> Tensor:
+    """(B, E, N, N+1) 0/1 votes -> (B, N, N+1) their unbiased variance over the members (0 for one)."""
+    g = graph.to(torch.get_default_dtype())
+    return g.var(dim=1, unbiased=True) if g.shape[1] > 1 else torch.zeros_like(g[:, 0])
+
+
 def graph_disagreement_rows(graph: Tensor, exclude_self: bool = True) -> Tensor:
     """`graph_disagreement` split into the child rows it comes from: (B, E, N, N+1) -> (B, N), each
     row's summed member variance over the same entries' count, so the rows sum to
     `graph_disagreement` (up to rounding). Which factors' dependencies the members dispute."""
-    g = graph.to(torch.get_default_dtype())
-    e, n, p = g.shape[1], g.shape[2], g.shape[3]
-    var = g.var(dim=1, unbiased=True) if e > 1 else torch.zeros_like(g[:, 0])  # (B, N, N+1)
+    var = _member_variance(graph)
+    n, p = var.shape[1], var.shape[2]
     keep = torch.ones(n, p, dtype=torch.bool, device=var.device)
     if exclude_self:
         keep &= ~torch.eye(n, p, dtype=torch.bool, device=var.device)
@@ -346,9 +351,7 @@ def graph_disagreement(graph: Tensor, exclude_self: bool = True) -> Tensor:
     """Ensemble disagreement on a binary graph (B, E, N, N+1) -> (B,): per entry the unbiased
     variance over members of the 0/1 votes, averaged over entries (self entries left out when
     `exclude_self`). ELDEN's intrinsic reward."""
-    g = graph.to(torch.get_default_dtype())
-    e = g.shape[1]
-    var = g.var(dim=1, unbiased=True) if e > 1 else torch.zeros_like(g[:, 0])  # (B, N, N+1)
+    var = _member_variance(graph)  # (B, N, N+1)
     if exclude_self:
         n = var.shape[1]
         keep = ~torch.eye(n, var.shape[2], dtype=torch.bool, device=var.device)

@@ -109,7 +109,12 @@ def main(argv: list[str] | None = None) -> int:
         "mean score per parent column: "
         + ", ".join(f"{c} {float(mean[:, i].mean()):.3f}" for i, c in enumerate(cols))
     )
-    rows = graph_disagreement_rows(graph & gate[:, None, :, None]).to(torch.float64)  # (B, N)
+    # the reward's own columns (reward_parents "state" leaves the action out of the threshold and graph)
+    if cfg.reward_parents == "state":
+        g = dependency_graph(scores[..., :n], learner.epsilon)
+    else:
+        g = graph
+    rows = graph_disagreement_rows(g & gate[:, None, :, None]).to(torch.float64)  # (B, N)
     reward = rows.sum(-1)
     say("\nper child row: mean raw reward, and per row its share of that reward / how often its gate is on")
     say(f"| action | state | n | mean reward | {' | '.join(spec.names)} |")

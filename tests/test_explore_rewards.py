@@ -296,7 +296,7 @@ def test_each_factor_network_trains_on_its_own_prioritized_batch():
 def test_the_reward_gate_reads_the_score_forward_and_equals_a_forward_of_its_own():
     """ELDEN's reward takes its uncertainty gate from the outputs of the forward its graph score
     differentiates (no second forward): the same predictions, so the same gate and reward."""
-    from elden_kitchen.agent.explore.rewards import uncertain_factors, elden_reward
+    from elden_kitchen.agent.explore.rewards import elden_reward, uncertain_factors
     from elden_kitchen.agent.graph import scores_and_outputs
     from elden_kitchen.agent.synthetic import random_transitions
 

@@ -65,6 +65,13 @@ def test_a_rung_run_trains_evaluates_and_resumes_on_the_env_its_arguments_make(t
     # resuming with other env arguments is a different run: refused, naming the field
     assert main([*argv[:4], "task=stove_on", "max_episode_steps=3", *argv[6:], "--resume"]) == 2
     assert "env_kwargs" in capsys.readouterr().err
+    # the kitchen run was made without labels; resuming it keeps that by default (it continues its
+    # envs' episodes), and asking for labels then is refused, naming the field
+    assert saved["ground_truth"] is False
+    assert main([*argv, "--resume", "--steps", "16"]) == 0
+    assert json.loads((out / "config.json").read_text())["ground_truth"] is False
+    assert main([*argv, "--resume", "--steps", "24", "--ground-truth"]) == 2
+    assert "ground_truth: checkpoint False, given True" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(
@@ -103,13 +110,19 @@ def test_kitchen_training_makes_its_envs_without_labels_unless_something_reads_t
     for saved, expect in (({}, True), ({"ground_truth": False}, False), ({"ground_truth": True}, True)):
         (run / "config.json").write_text(json.dumps({"env": kitchen, **saved}))
         assert Config(env=kitchen, out=str(run), resume=True).ground_truth is expect
+    (run / "config.json").unlink()  # unreadable: the labelled guess, which the resume then checks
+    assert Config(env=kitchen, out=str(run), resume=True).ground_truth is True
     assert "ground_truth" not in RESUMABLE_CHANGES
     # the library's default keeps the labels, as a run saved before the field had them
     cfg = TrainConfig(env=kitchen, method="none", n_envs=2, workers=1)
     assert cfg.ground_truth is True
     old = {k: v for k, v in cfg.to_dict().items() if k != "ground_truth"}
     assert TrainConfig.from_dict(old).ground_truth is True
-    for truth, kwargs, labelled in ((True, (), True), (False, (), False), (False, ("labels=rules",), True)):
+    with pytest.raises(AgentConfigError, match="ground_truth must be True or False"):
+        cfg.replace(ground_truth="false")
+    cases = ((True, (), True), (False, (), False), (False, ("labels=rules",), True),
+             (False, ("variable_level=true",), True))  # fmt: skip
+    for truth, kwargs, labelled in cases:
         venv = make_venv(cfg.replace(ground_truth=truth, env_kwargs=kwargs))
         try:
             venv.reset()
@@ -118,3 +131,21 @@ def test_kitchen_training_makes_its_envs_without_labels_unless_something_reads_t
             assert all(("local_dependencies" in i) == labelled for i in infos), (truth, kwargs)
         finally:
             venv.close()
+
+
+def test_ground_truth_off_on_an_env_without_a_labels_switch_is_one_clear_line(tmp_path, capsys):
+    from elden_kitchen.agent.explore.train import label_kinds, training_env_kwargs
+
+    assert label_kinds("elden_kitchen/Kitchen-v0") == ("rules", "counterfactual", "none")
+    assert label_kinds("elden_kitchen/KitchenLowLevel-v0") == ("rules", "none")
+    assert label_kinds("elden_kitchen/Thawing-v0") == ()
+    thawing = TrainConfig(env="elden_kitchen/Thawing-v0", ground_truth=False)
+    with pytest.raises(AgentConfigError, match=r"Thawing-v0. has no labels=.none..*--ground-truth"):
+        training_env_kwargs(thawing)
+    out = tmp_path / "t"
+    argv = ["train", "--env", "elden_kitchen/Thawing-v0", "--no-ground-truth", "--method", "none",
+            "--steps", "8", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "has no labels='none'" in err[0], err
+    assert not out.exists()

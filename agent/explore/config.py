@@ -117,8 +117,9 @@ class TrainConfig:
             "make the envs with their ground-truth labels (info['local_dependencies']), which training "
             "never reads (only rollout hooks, e.g. --graph-rrd, do); False: the envs are made with "
             "labels='none' (the kitchen envs' argument: no dependency tracker, 0.92-0.98x the time per "
-            "skill, the same trajectories) unless env_kwargs set labels. Fixed for a run: a resumed "
-            "run continues its envs' episodes, labels and all"
+            "skill, the same trajectories) unless env_kwargs set labels or variable_level; an env "
+            "without that argument refuses False. Fixed for a run: a resumed run continues its envs' "
+            "episodes, labels and all"
         ),
     )
     method: Method = field(
@@ -317,6 +318,8 @@ class TrainConfig:
             )
         if not 0.0 < float(self.target_density) < 1.0:
             raise AgentConfigError(f"target_density must lie in (0, 1), got {self.target_density}")
+        if not isinstance(self.ground_truth, bool):
+            raise AgentConfigError(f"ground_truth must be True or False, got {self.ground_truth!r}")
         if self.reward_parents not in ("all", "state"):
             raise AgentConfigError(f"reward_parents must be 'all' or 'state', got {self.reward_parents!r}")
         if self.reward_at not in ("step", "rollout"):

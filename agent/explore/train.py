@@ -95,14 +95,42 @@ def import_modules(names: Sequence[str]) -> None:
         importlib.import_module(name)
 
 
+def label_kinds(env_id: str) -> tuple[str, ...]:
+    """The `labels=` values a registered env takes (its class's `LABEL_KINDS`; () for one without
+    the argument), read from the registry without making the env."""
+    import gymnasium as gym
+    from gymnasium.envs.registration import load_env_creator
+
+    try:
+        entry = gym.spec(env_id).entry_point
+    except gym.error.Error:
+        return ()  # make_env reports an unknown id
+    creator = load_env_creator(entry) if isinstance(entry, str) else entry
+    return tuple(getattr(creator, "LABEL_KINDS", ()))
+
+
+def training_env_kwargs(config: TrainConfig) -> dict[str, Any]:
+    """The keyword arguments the run's envs are made with: `env_kwargs`, plus labels='none' where
+    `ground_truth` is off and the env can skip its labels (unless env_kwargs set labels, or ask for
+    variable-level labels, which need them); AgentConfigError for ground_truth off on an env that
+    cannot."""
+    kwargs = config.env_kwargs_map
+    if config.ground_truth or "labels" in kwargs or kwargs.get("variable_level"):
+        return kwargs
+    if "none" not in label_kinds(config.env):
+        raise AgentConfigError(
+            f"ground_truth=False: env {config.env!r} has no labels='none' to skip its labels (the kitchen "
+            "envs do); leave ground_truth on (--ground-truth) for it"
+        )
+    return {"labels": "none", **kwargs}
+
+
 def make_venv(config: TrainConfig, setup_modules: Sequence[str] = ()) -> DummyVecEnv | WorkerVecEnv:
     """config.n_envs envs, each wrapped in SB3's Monitor (extrinsic episode stats): in this process
     (DummyVecEnv) with config.workers 1, else in that many worker processes (WorkerVecEnv, which
     imports `setup_modules` once for all its workers)."""
 
-    kwargs = config.env_kwargs_map
-    if not config.ground_truth:  # training reads no labels: an env that can skip them does
-        kwargs = {"labels": "none", **kwargs}
+    kwargs = training_env_kwargs(config)
 
     def factory() -> Any:
         env = make_env(config.env, kwargs)

@@ -147,7 +147,7 @@ def run(config: Config) -> int:
     from ..agent.explore.config import TrainConfig, run_name
     from ..agent.explore.evaluate import evaluate, evaluate_random
     from ..agent.explore.runlog import read_csv
-    from ..agent.explore.train import train
+    from ..agent.explore.train import train, training_env_kwargs
 
     folder = Path("runs/quickstart") / run_name(config.env, config.env_kwargs or ())
     out = config.out or str(folder / f"{config.method}-seed{config.seed}")
@@ -169,7 +169,7 @@ def run(config: Config) -> int:
         workers=default_workers(config.env),
         ground_truth=default_ground_truth(config.env, Path(out), resume=True),  # nothing here reads labels
     )  # fmt: skip
-    check_env_kwargs(tc.env, tc.env_kwargs_map)
+    check_env_kwargs(tc.env, agent_errors_as_config_errors(training_env_kwargs)(tc))
     print(f"training {config.method} on {tc.env_label} for {steps} steps -> {out}")
     note = rounding_note(tc)
     if note:

@@ -98,12 +98,12 @@ def default_ground_truth(env_id: str, out: Path, resume: bool, reads_labels: boo
     """`TrainConfig.ground_truth` when the user gives none: a resumed run's own (its envs continue, labels
     and all; True for a run saved before the field), else on where something reads the labels or the
     env is not a kitchen env (the grid worlds' labels cost nothing), off for the kitchen envs."""
-    saved = out / "config.json"
-    if resume and (out / "checkpoint.pt").is_file() and saved.is_file():
+    if resume and (out / "checkpoint.pt").is_file():
         try:
-            return bool(json.loads(saved.read_text()).get("ground_truth", True))
-        except (ValueError, AttributeError):
-            pass  # unreadable: the resume reports the folder's state
+            saved = json.loads((out / "config.json").read_text()).get("ground_truth", True)
+        except (OSError, ValueError, AttributeError):
+            saved = True  # unreadable: a run that has labels is the safer guess; resume checks it
+        return saved if isinstance(saved, bool) else True
     return reads_labels or env_id not in KITCHEN_ENVS
 
 
@@ -121,10 +121,9 @@ class Config(TrainConfig):
         default=None,
         metadata={
             "help": "make the envs with their ground-truth labels (info['local_dependencies']); training "
-            "never reads them. Default: a resumed run's own setting; else on with --graph-rrd (it logs "
-            "the graphs beside them; without labels it logs the graphs alone) and for the grid "
-            "worlds, off for the kitchen envs, made with labels='none' (no dependency tracker, 0.92-0.98x "
-            "the time per skill, the same trajectories) unless --env-kwargs sets labels"
+            "never reads them (off: the kitchen envs are made with labels='none', a little faster, the "
+            "same trajectories). (default: a resumed run's own setting; else on with --graph-rrd, "
+            "which logs the graphs beside them, and for the grid worlds, off for the kitchen envs)"
         },
     )
     graph_rrd: bool = field(
@@ -188,10 +187,10 @@ def factor_names(env_id: str) -> list[str]:
 def run(config: Config) -> int:
     require("stable_baselines3", "agent", "elden-kitchen train")
     check_env(config.env)
-    from ..agent.explore.train import train
+    from ..agent.explore.train import train, training_env_kwargs
 
     tc = config.train_config()
-    check_env_kwargs(tc.env, tc.env_kwargs_map)
+    check_env_kwargs(tc.env, agent_errors_as_config_errors(training_env_kwargs)(tc))
     note = rounding_note(tc)
     if note:
         print(note)

@@ -123,6 +123,8 @@ class KitchenEnvConfig:
 class _KitchenBase(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
     ENV_ID = ""
+    LABEL_KINDS: tuple[str, ...] = LABELS
+    """The `labels=` values this env takes (read by training to skip the labels it never reads)."""
 
     def __init__(self, render_mode: str | None, config: KitchenEnvConfig, spec_kwargs: dict[str, int]):
         if render_mode not in (None, "rgb_array"):
@@ -240,6 +242,12 @@ class _KitchenBase(gym.Env):
         if self.config.variable_level and flats is not None and deps is not None:
             info["local_dependencies_variables"] = variable_level(deps, self.factor_spec, *flats)
         return info
+
+    def _begin_tracking(self) -> DependencyTracker | None:
+        """Start a transition's dependency tracking; the tracker, or None with labels="none"."""
+        if self._tracker is not None:
+            self._tracker.begin()
+        return self._tracker
 
     def _no_dependencies(self) -> np.ndarray | None:
         if self._tracker is None:
@@ -584,9 +592,7 @@ class KitchenEnv(_KitchenBase):
         assert self._last_obs is not None
         obs_before = self._last_obs
         before = self.sim.get_state() if self._labeller is not None else None
-        tracker = self._tracker
-        if tracker is not None:
-            tracker.begin()
+        tracker = self._begin_tracking()
         try:
             report = self.skills.perform(index)
         except PhysicsError as err:
@@ -646,6 +652,7 @@ class KitchenLowLevelEnv(_KitchenBase):
     """
 
     ENV_ID = "KitchenLowLevel-v0"
+    LABEL_KINDS = ("rules", "none")
 
     def __init__(self, render_mode: str | None = None, max_speed: float = 0.25, **kwargs: Any):
         from ..kitchen_skills import KitchenSkills
@@ -712,9 +719,7 @@ class KitchenLowLevelEnv(_KitchenBase):
         a = np.clip(a, -1.0, 1.0)
         obs_before = self._last_obs
         c = self.skills.controller
-        tracker = self._tracker
-        if tracker is not None:
-            tracker.begin()
+        tracker = self._begin_tracking()
         lo, hi = c.arm.gripper_range
         try:
             # Integrate the commanded velocity on the target, kept within a step of the reference so a
