@@ -102,6 +102,11 @@ def test_kitchen_training_makes_its_envs_without_labels_unless_something_reads_t
     assert Config(env=kitchen, out="", graph_rrd=True).ground_truth is True
     assert Config(env="elden_kitchen/Thawing-v0", out="").ground_truth is True
     assert Config(env=kitchen, out="", graph_rrd=True, ground_truth=False).ground_truth is False
+    from elden_kitchen.commands.sweep import Config as Sweep  # the sweep's runs default the same way
+
+    assert Sweep(env=kitchen).base().ground_truth is False
+    assert Sweep(env="elden_kitchen/Thawing-v0").base().ground_truth is True
+    assert Sweep(env=kitchen, ground_truth=True).base().ground_truth is True
     # a resumed run keeps its own setting (its envs continue, labels and all): True for a run saved
     # before the field, whatever the kitchen's default is now; the field cannot change on resume
     run = tmp_path / "run"

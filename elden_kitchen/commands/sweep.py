@@ -18,7 +18,14 @@ from typing import Any
 from ..agent.explore.config import METHODS, TrainConfig
 from ..errors import ConfigError, require
 from .checks import check_output_folder, check_seed, check_unique
-from .train import DEFAULT_ENV, SETUP_MODULES, agent_errors_as_config_errors, check_env, rounding_note
+from .train import (
+    DEFAULT_ENV,
+    KITCHEN_ENVS,
+    SETUP_MODULES,
+    agent_errors_as_config_errors,
+    check_env,
+    rounding_note,
+)
 
 _PER_RUN = ("method", "seed", "out", "progress")
 
@@ -34,9 +41,14 @@ def _sweep_fields() -> list[tuple[str, Any, Any]]:
         ("progress", bool, field(default=True, metadata={"help": "show a progress bar over runs"})),
     ]  # fmt: skip
     hints = typing.get_type_hints(TrainConfig)
-    inherited = []
+    inherited: list[tuple[str, Any, Any]] = []
     for f in dataclasses.fields(TrainConfig):
         if f.name in _PER_RUN:
+            continue
+        if f.name == "ground_truth":  # as train's: off for the kitchen envs, whose labels cost time
+            meta = {"help": "make the envs with their ground-truth labels, which training never reads "
+                    "(default: off for the kitchen envs, on for the grid worlds)"}  # fmt: skip
+            inherited.append((f.name, bool | None, field(default=None, metadata=meta)))
             continue
         default = DEFAULT_ENV if f.name == "env" else f.default
         inherited.append((f.name, hints[f.name], field(default=default, metadata=f.metadata)))
@@ -62,6 +74,8 @@ def _post_init(self: Any) -> None:
 
 def _base(self: Any) -> TrainConfig:
     kw = {f.name: getattr(self, f.name) for f in dataclasses.fields(TrainConfig) if f.name not in _PER_RUN}
+    if kw["ground_truth"] is None:
+        kw["ground_truth"] = self.env not in KITCHEN_ENVS
     return agent_errors_as_config_errors(TrainConfig)(method=self.methods[0], **kw)
 
 
