@@ -16,6 +16,11 @@
   on each layout, from the CPU time of every env step of the in-process run (`lockstep_model`): a
   vector step lasts as long as its slowest worker, so the spread of skill durations, not the
   workers' overhead, caps the speed-up; one process per env lets the kernel even it out.
+- Inside the mix's physics (`--no-breakdown` skips it): simulated time per skill, then one more
+  replay of the same steps with MuJoCo's stage timers (collision, constraint solver, kinematics, ...),
+  the solver's iterations per step, and the contacts per step by geom pair: where a physics step's
+  time goes, and whether solver settings are a lever (they are not when the solver converges in
+  one or two iterations).
 - labels="none" (the kitchen envs `elden-kitchen train` makes): random skills in turns with the
   default rule labels, the time ratio (the dependency tracker's share).
 - reset: `env.reset()` time, median and max over episodes.
@@ -23,7 +28,8 @@
 
 Times are this thread's CPU time (`time.thread_time`) except for the workers: on a shared machine
 other processes then do not inflate them. Run:
-`python benchmarks/env.py [--skills 300] [--low-steps 1000] [--envs 8] [--vec-steps 40] [--workers 2]`.
+`python benchmarks/env.py [--skills 300] [--low-steps 1000] [--envs 8] [--vec-steps 40] [--workers 2]
+[--no-breakdown]`.
 """
 
 from __future__ import annotations
@@ -39,6 +45,7 @@ import mujoco
 import numpy as np
 
 import elden_kitchen  # noqa: F401
+from elden_kitchen.kitchen_skills import SKILL_NAMES
 
 KITCHEN = "elden_kitchen:elden_kitchen/Kitchen-v0"
 LOW = "elden_kitchen:elden_kitchen/KitchenLowLevel-v0"
@@ -55,6 +62,7 @@ class Probe:
         self.ctl = base.skills.controller
         self.bare = self.ctl.step_fn
         self.records: list[tuple[np.ndarray, np.ndarray, np.ndarray | None, int]] = []
+        self.per_skill: dict[str, list[int]] = {}
         m, d = self.sim.model, self.sim.data
         size = mujoco.mj_stateSize(m, _STATE)
 
@@ -88,12 +96,90 @@ class Probe:
             steps += n
         return total, steps
 
+    def inside_step(self) -> dict:
+        """What a physics step of the recorded control steps is made of, from one more replay one
+        `mj_step` at a time: MuJoCo's own stage timers (summed), the solver's iterations, the contact
+        and constraint counts, and the geom pairs in contact (object names, wall segments pooled)."""
+        m = self.sim.model
+        d = mujoco.MjData(m)
+        niter, ncon, nefc = [], [], []
+        pairs: dict[tuple[str, str], int] = {}
+
+        def name(g: int) -> str:
+            full = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
+            return full.rstrip("0123456789") if "wall" in full else full
+
+        for state, start, target, n in self.records:
+            mujoco.mj_setState(m, d, state, _STATE)
+            mujoco.mj_forward(m, d)
+            for i in range(1, n + 1):
+                if target is not None:
+                    d.ctrl[:] = target if i == n else (target - start) * (i / n) + start
+                mujoco.mj_step(m, d)
+                niter.append(int(d.solver_niter[0]))
+                ncon.append(d.ncon)
+                nefc.append(d.nefc)
+                for c in d.contact[: d.ncon]:
+                    a, b = sorted((name(c.geom1), name(c.geom2)))
+                    pairs[a, b] = pairs.get((a, b), 0) + 1
+        timers = {t.name.removeprefix("mjTIMER_"): d.timer[t].duration for t in _STAGES}
+        return {"steps": len(niter), "timers": timers, "niter": np.array(niter), "ncon": np.array(ncon),
+                "nefc": np.array(nefc), "pairs": pairs, "iterations": m.opt.iterations}  # fmt: skip
+
+
+_T = mujoco.mjtTimer
+_STAGES = (
+    _T.mjTIMER_STEP, _T.mjTIMER_POS_KINEMATICS, _T.mjTIMER_POS_INERTIA, _T.mjTIMER_COL_BROAD,
+    _T.mjTIMER_COL_NARROW, _T.mjTIMER_POS_MAKE, _T.mjTIMER_POS_PROJECT, _T.mjTIMER_VELOCITY,
+    _T.mjTIMER_ACTUATION, _T.mjTIMER_CONSTRAINT, _T.mjTIMER_ADVANCE,
+)  # fmt: skip
+
+
+def print_inside_step(info: dict, skill_steps: dict[str, list[int]]) -> None:
+    """The physics breakdown of a mix: simulated time per skill, then inside one physics step."""
+    total = sum(sum(v) for v in skill_steps.values())
+    print("  simulated time per skill (skill: count, mean simulated s, share of the physics steps):")
+    for skill, v in sorted(skill_steps.items(), key=lambda kv: -sum(kv[1])):
+        print(f"    {skill:<20} {len(v):4d} {np.mean(v) * 0.004:5.2f} s {sum(v) / total:5.1%}")
+    t = info["timers"]
+    step = t["STEP"]
+    collision = t["COL_BROAD"] + t["COL_NARROW"]
+    rest = step - collision - t["POS_KINEMATICS"] - t["POS_INERTIA"] - t["POS_MAKE"] - t["POS_PROJECT"]
+    rest -= t["VELOCITY"] + t["ACTUATION"] + t["CONSTRAINT"] + t["ADVANCE"]
+    share = {
+        "collision (broad + narrow phase)": collision,
+        "constraint solver": t["CONSTRAINT"],
+        "kinematics + inertia": t["POS_KINEMATICS"] + t["POS_INERTIA"],
+        "making the constraints": t["POS_MAKE"] + t["POS_PROJECT"],
+        "velocity + actuation": t["VELOCITY"] + t["ACTUATION"],
+        "integration (advance)": t["ADVANCE"],
+        "the rest (passive forces, mass matrix)": rest,
+    }
+    print(
+        f"  inside mj_step, MuJoCo's timers over {info['steps']} replayed steps "
+        f"({step / info['steps'] * 1e6:.1f} us per step with the timers on):"
+    )
+    for k, v in share.items():
+        print(f"    {k:<42} {v / step:5.1%}")
+    n = info["niter"]
+    print(
+        f"  solver iterations per step: mean {n.mean():.2f}, 90th percentile {np.percentile(n, 90):.0f}, max "
+        f"{n.max()} (of {info['iterations']}); contacts per step mean {info['ncon'].mean():.1f}, max {info['ncon'].max()}; "
+        f"constraint rows mean {info['nefc'].mean():.1f}"
+    )
+    top = sorted(info["pairs"].items(), key=lambda kv: -kv[1])[:6]
+    print(
+        "  contacts per step by geom pair: "
+        + ", ".join(f"{a}-{b} {c / info['steps']:.2f}" for (a, b), c in top)
+    )
+
 
 def skills(
     mode: str, n: int, seed: int, probe: bool = False, labels: str = "rules"
 ) -> tuple[float, int, Probe | None]:
     """(env.step seconds, skills, probe) of `n` Kitchen-v0 skills: "mix" (scripted + 20 % random) or
-    "random", on an env made with `labels`."""
+    "random", on an env made with `labels`. With `probe`, `probe.per_skill` maps each skill's name to
+    the physics steps of each of its calls."""
     env = gym.make(KITCHEN, labels=labels)
     base = env.unwrapped
     policy = base.make_scripted_policy()
@@ -107,9 +193,12 @@ def skills(
             a = policy(obs) if rng.random() > 0.2 else int(rng.integers(9))
         else:
             a = int(rng.integers(9))
+        first = len(p.records) if p else 0
         t = clock()
         obs, _, term, trunc, _ = env.step(a)
         busy += clock() - t
+        if p:
+            p.per_skill.setdefault(SKILL_NAMES[a], []).append(sum(r[3] for r in p.records[first:]))
         if term or trunc:
             obs, _ = env.reset()
             policy.reset()
@@ -232,6 +321,9 @@ def main() -> None:
     ap.add_argument(
         "--no-subproc", action="store_true", help="skip SB3's SubprocVecEnv (one process per env)"
     )
+    ap.add_argument(
+        "--no-breakdown", action="store_true", help="skip the mix's per-skill and inside-mj_step breakdown"
+    )
     args = ap.parse_args()
     print(f"times: thread CPU time (workers: wall clock); load average {os.getloadavg()[0]:.1f} at the start")
 
@@ -248,6 +340,8 @@ def main() -> None:
             f"  physics-only time of the same {steps} steps (bare mj_step on the visited states): "
             f"{physics:.2f} s ({physics / steps * 1e6:.1f} us per step) -> env / physics = {busy / physics:.2f}x"
         )
+        if mode == "mix" and not args.no_breakdown:
+            print_inside_step(probe.inside_step(), probe.per_skill)
 
     # labels="none" (training's kitchen envs): the same random skills, in turns with the rule labels
     turns = {"rules": 0.0, "none": 0.0}
