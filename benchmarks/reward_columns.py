@@ -28,7 +28,7 @@ from elden_kitchen.agent.collect import flatten_obs
 from elden_kitchen.agent.explore.checkpoint import load_checkpoint
 from elden_kitchen.agent.explore.config import TrainConfig, parse_env_kwargs
 from elden_kitchen.agent.explore.learner import DynamicsLearner
-from elden_kitchen.agent.explore.rewards import uncertain_factors
+from elden_kitchen.agent.explore.rewards import DensityThreshold, uncertain_factors
 from elden_kitchen.agent.graph import dependency_graph, graph_disagreement_rows, scores_and_outputs
 from elden_kitchen.agent.spec import SpecView
 
@@ -40,6 +40,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=int, default=60, help="steps per episode at most")
     p.add_argument("--seed", type=int, default=0, help="seed of the random actions")
     p.add_argument("--out", default=None, help="also write the tables to this markdown file")
+    p.add_argument(
+        "--score",
+        default=None,
+        help="graph score to use instead of the run's (e.g. jacobian: the exact Jacobian; probe); the "
+        "threshold is then a fresh density rule at the run's target on these transitions",
+    )
     a = p.parse_args(argv)
     torch.set_num_threads(1)
     payload = load_checkpoint(a.run)
@@ -72,14 +78,20 @@ def main(argv: list[str] | None = None) -> int:
         out.append(line)
 
     m = learner.model
-    scores, raw = scores_and_outputs(m, obs, acts)  # (B, E, N, N+1)
-    graph = dependency_graph(scores, learner.epsilon)
+    if a.score:  # the run's top-classes setting, another score, its own density threshold
+        scores, raw = scores_and_outputs(m, obs, acts, score=a.score)
+        threshold = DensityThreshold(cfg.target_density).update(scores)
+    else:
+        scores, raw = scores_and_outputs(m, obs, acts)  # (B, E, N, N+1)
+        threshold = learner.epsilon
+    graph = dependency_graph(scores, threshold)
     gate = uncertain_factors(m, spec, obs, acts, raw)
     var = (graph & gate[:, None, :, None]).to(torch.float64).var(1, unbiased=True)  # (B, N, N+1)
     n = spec.n_factors
     cols = [*spec.names, "action"]
     off = ~torch.eye(n, n + 1, dtype=torch.bool)
-    say(f"run {a.run}: {len(obs)} random-action transitions, threshold {learner.epsilon:.4g}")
+    score = a.score or f"the run's ({m.config.graph_score})"
+    say(f"run {a.run}: {len(obs)} random-action transitions, score {score}, threshold {threshold:.4g}")
     say("| action | n | mean disagreement (the raw reward) | entries with the most |")
     say("|---|---|---|---|")
     for k in range(int(env.action_space.n)):  # type: ignore[attr-defined]
@@ -111,11 +123,18 @@ def main(argv: list[str] | None = None) -> int:
     )
     # the reward's own columns (reward_parents "state" leaves the action out of the threshold and graph)
     if cfg.reward_parents == "state":
-        g = dependency_graph(scores[..., :n], learner.epsilon)
+        g = dependency_graph(scores[..., :n], threshold)
     else:
         g = graph
     rows = graph_disagreement_rows(g & gate[:, None, :, None]).to(torch.float64)  # (B, N)
     reward = rows.sum(-1)
+    by_action = [float(reward[torch.as_tensor(acts == k)].mean()) for k in np.unique(acts)]
+    say(
+        f"\nmean raw reward {float(reward.mean()):.5f}: transitions that changed the state "
+        f"{float(reward[torch.as_tensor(changed)].mean()):.5f}, that did not "
+        f"{float(reward[torch.as_tensor(~changed)].mean()):.5f}; per action {min(by_action):.5f} to "
+        f"{max(by_action):.5f} (max / min {max(by_action) / max(min(by_action), 1e-300):.2f})"
+    )
     say("\nper child row: mean raw reward, and per row its share of that reward / how often its gate is on")
     say(f"| action | state | n | mean reward | {' | '.join(spec.names)} |")
     say("|---|---|---|---|" + "---|" * n)
@@ -131,8 +150,9 @@ def main(argv: list[str] | None = None) -> int:
             say(f"| {label} | {state} | {len(idx)} | {float(reward[idx].mean()):.5f} | {cells} |")
     if a.out:
         with open(a.out, "w") as fh:
+            extra = f" --score {a.score}" if a.score else ""
             fh.write(f"`python benchmarks/reward_columns.py {a.run} --episodes {a.episodes} --steps {a.steps} "
-                     f"--seed {a.seed}` (episode seeds 1000..)\n\n")  # fmt: skip
+                     f"--seed {a.seed}{extra}` (episode seeds 1000..)\n\n")  # fmt: skip
             fh.write("\n".join(out) + "\n")
     return 0
 
