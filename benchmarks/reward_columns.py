@@ -78,16 +78,19 @@ def main(argv: list[str] | None = None) -> int:
         out.append(line)
 
     m = learner.model
+    n = spec.n_factors
     if a.score:  # the run's top-classes setting, another score, its own density threshold
         scores, raw = scores_and_outputs(m, obs, acts, score=a.score)
-        threshold = DensityThreshold(cfg.target_density).update(scores)
+        # over the columns the run's reward thresholds (reward_parents "state": the state parents only)
+        threshold = DensityThreshold(cfg.target_density).update(
+            scores[..., :n] if cfg.reward_parents == "state" else scores
+        )
     else:
         scores, raw = scores_and_outputs(m, obs, acts)  # (B, E, N, N+1)
         threshold = learner.epsilon
     graph = dependency_graph(scores, threshold)
     gate = uncertain_factors(m, spec, obs, acts, raw)
     var = (graph & gate[:, None, :, None]).to(torch.float64).var(1, unbiased=True)  # (B, N, N+1)
-    n = spec.n_factors
     cols = [*spec.names, "action"]
     off = ~torch.eye(n, n + 1, dtype=torch.bool)
     score = a.score or f"the run's ({m.config.graph_score})"
