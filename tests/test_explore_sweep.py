@@ -56,3 +56,23 @@ def test_compare_averages_seeds_on_a_common_grid(tmp_path):
     with (tmp_path / "cmp" / "curves.csv").open() as f:
         curve = {int(r["step"]): float(r["success_rate_mean"]) for r in csv.DictReader(f)}
     assert curve == {100: 0.0, 200: 0.25, 300: 0.5}  # seed 1's missing 200 is interpolated (0.0)
+
+
+def test_a_sweep_without_ground_truth_takes_trains_default_per_run(tmp_path):
+    """Given no --ground-truth, a sweep's new kitchen runs go without labels and a resumed run keeps
+    the value it was saved with (True for runs saved before the field), as `train` decides it, so
+    its config matches its checkpoint."""
+    from elden_kitchen.agent.explore.config import TrainConfig
+    from elden_kitchen.commands.sweep import Config, run_ground_truth
+
+    base = Config(env="elden_kitchen/Kitchen-v0", methods=("none",), seeds=(0,)).base()
+    assert base.ground_truth is False
+    assert Config(env="elden_kitchen/Thawing-v0", methods=("none",), seeds=(0,)).base().ground_truth is True
+    old, new = tmp_path / "old", tmp_path / "new"
+    old.mkdir()
+    (old / "checkpoint.pt").write_bytes(b"")
+    (old / "config.json").write_text(json.dumps({"env": "elden_kitchen/Kitchen-v0"}))  # no ground_truth
+    cfg = TrainConfig(env="elden_kitchen/Kitchen-v0", method="none", ground_truth=False, resume=True)
+    assert run_ground_truth(cfg.replace(out=str(old))).ground_truth is True
+    assert run_ground_truth(cfg.replace(out=str(new))).ground_truth is False
+    assert run_ground_truth(cfg.replace(out=str(old), resume=False)).ground_truth is False

@@ -26,7 +26,7 @@ import math
 import os
 import socket
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -83,8 +83,10 @@ def run_sweep(
     num_cpus: int = 2,
     setup_modules: Sequence[str] = (),
     progress: bool = True,
+    per_run: Callable[[TrainConfig], TrainConfig] | None = None,
 ) -> SweepResult:
-    """Train every (method, seed) on Ray and compare them (see the module docstring)."""
+    """Train every (method, seed) on Ray and compare them (see the module docstring). `per_run`, if
+    given, adjusts each run's config (its method, seed and out set) before it starts."""
     bad = [m for m in methods if m not in METHODS]
     if bad or not methods:
         raise AgentConfigError(
@@ -108,6 +110,8 @@ def run_sweep(
         for m in methods
         for s in seeds
     ]
+    if per_run is not None:
+        configs = [per_run(c) for c in configs]
     started_here = not ray.is_initialized()
     if started_here:
         try:

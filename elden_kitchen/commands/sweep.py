@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import typing
 from dataclasses import field
+from pathlib import Path
 from typing import Any
 
 from ..agent.explore.config import METHODS, TrainConfig
@@ -20,10 +21,10 @@ from ..errors import ConfigError, require
 from .checks import check_output_folder, check_seed, check_unique
 from .train import (
     DEFAULT_ENV,
-    KITCHEN_ENVS,
     SETUP_MODULES,
     agent_errors_as_config_errors,
     check_env,
+    default_ground_truth,
     rounding_note,
 )
 
@@ -74,9 +75,15 @@ def _post_init(self: Any) -> None:
 
 def _base(self: Any) -> TrainConfig:
     kw = {f.name: getattr(self, f.name) for f in dataclasses.fields(TrainConfig) if f.name not in _PER_RUN}
-    if kw["ground_truth"] is None:
-        kw["ground_truth"] = self.env not in KITCHEN_ENVS
+    if kw["ground_truth"] is None:  # a new run's default; resumed runs keep their own (run_ground_truth)
+        kw["ground_truth"] = default_ground_truth(self.env, Path(), resume=False)
     return agent_errors_as_config_errors(TrainConfig)(method=self.methods[0], **kw)
+
+
+def run_ground_truth(config: TrainConfig) -> TrainConfig:
+    """One run of a sweep given no --ground-truth: `train`'s default for its folder (a resumed run
+    keeps the value it was saved with, so its config matches its checkpoint)."""
+    return config.replace(ground_truth=default_ground_truth(config.env, Path(config.out), config.resume))
 
 
 Config = dataclasses.make_dataclass(
@@ -101,7 +108,7 @@ def run(config: Any) -> int:
         print(note)
     result = agent_errors_as_config_errors(run_sweep)(
         config.base(), config.methods, config.seeds, out, config.address or None, config.num_cpus,
-        SETUP_MODULES, config.progress,
+        SETUP_MODULES, config.progress, per_run=run_ground_truth if config.ground_truth is None else None,
     )  # fmt: skip
     failed = [r for r in result.runs if r["status"] != "ok"]
     for r in failed:
