@@ -11,7 +11,8 @@ from other jobs falls on all alike). Per vectorized env step (n_envs transitions
 - env: the envs' own step (`VecEnv.step_wait` under the wrapper);
 - reward: the intrinsic reward (`DynamicsLearner.reward`);
 - dynamics: the dynamics model's updates (`DynamicsLearner.update`); with `overlap_updates` the time
-  the main thread waited for them (the rest ran beside the env step), and `dyn thread` their own time;
+  the main thread waited for them (the rest ran beside the env step; with `train_at="rollout"` beside
+  PPO's update and the next rollout's collection), and `dyn thread` their own time;
 - PPO: SB3's `train()` (the policy and value updates after each rollout), per step of the rollout;
 - other: the rest (policy forward while collecting, observation encoding, replay, the callback).
 """
@@ -64,17 +65,21 @@ class Timed:
     def learn(self, steps: int) -> None:
         self.run.model.learn(steps, callback=self.run.callback, reset_num_timesteps=False)
 
-    def rollout(self) -> dict[str, float]:
-        """One timed rollout and its PPO update -> seconds per vector step of each part."""
+    def rollout(self, count: int = 1) -> dict[str, float]:
+        """`count` timed rollouts with their PPO updates, and the wait for a dynamics block still
+        running after them (`train_at="rollout"` with `overlap_updates`: it would otherwise run
+        during the next variant's turn) -> seconds per vector step of each part."""
         lr = self.run.learner
         sec0 = dict(lr.seconds) if lr is not None else {"reward": 0.0, "dynamics": 0.0}
         wait0 = lr.waited_s if lr is not None else 0.0
         env0, ppo0 = self.env_s, self.ppo_s
         t0 = time.perf_counter()
-        self.learn(self.config.rollout_size)
+        self.learn(count * self.config.rollout_size)
+        if lr is not None:
+            lr.wait()
         wall = time.perf_counter() - t0
         sec = lr.seconds if lr is not None else sec0
-        n = self.config.n_steps
+        n = count * self.config.n_steps
         dyn = (sec["dynamics"] - sec0["dynamics"]) / n
         overlap = lr is not None and self.config.overlap_updates
         parts = {
@@ -108,7 +113,12 @@ def main(argv: list[str] | None = None) -> int:
         "+field=value TrainConfig overrides; the defaults: PPO alone, ELDEN's defaults, with one dynamics "
         "update per vector step (Table 4), and also with the second priority forward (session 4's default)",
     )
-    p.add_argument("--rollouts", type=int, default=3, help="timed rollouts per variant")
+    p.add_argument("--rollouts", type=int, default=3, help="timed turns per variant")
+    p.add_argument(
+        "--per-turn", type=int, default=1,
+        help="rollouts per timed turn (a turn ends when the dynamics updates it started are done: with "
+        "train_at=rollout and overlap_updates the first rollout of a turn runs beside no block)",
+    )  # fmt: skip
     p.add_argument("--n-envs", type=int, default=8)
     p.add_argument("--n-steps", type=int, default=100, help="steps per env per rollout")
     p.add_argument("--seed", type=int, default=0)
@@ -136,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     times: dict[str, list[dict[str, float]]] = {v: [] for v in runs}
     for _ in range(a.rollouts):
         for v, r in runs.items():
-            times[v].append(r.rollout())
+            times[v].append(r.rollout(a.per_turn))
     for r in runs.values():
         r.close()
 
@@ -144,8 +154,8 @@ def main(argv: list[str] | None = None) -> int:
     med = {v: {k: statistics.median(t[k] for t in ts) for k in (*cols, "total")} for v, ts in times.items()}
     ref = med.get("none", {}).get("total")
     print(
-        f"env {a.env}: {a.n_envs} envs x {a.n_steps} steps per rollout, {a.rollouts} timed rollouts per "
-        "variant in turns, median ms per vector step, torch threads 1"
+        f"env {a.env}: {a.n_envs} envs x {a.n_steps} steps per rollout, {a.rollouts} timed turns of "
+        f"{a.per_turn} rollout(s) per variant, median ms per vector step, torch threads 1"
     )
     print(f"| variant | {' | '.join(cols)} | total | steps/s | x PPO alone |")
     print("|---|" + "---|" * (len(cols) + 3))

@@ -177,6 +177,35 @@ def test_updates_in_a_background_thread_give_the_same_run(tmp_path, monkeypatch)
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
 
 
+def test_rollout_blocks_in_a_background_thread_give_the_same_run(tmp_path, monkeypatch):
+    """With train_at=rollout and --overlap-updates each rollout's block of updates runs beside PPO's
+    update and the next rollout's collection, whose transitions are staged until the block is done:
+    rollouts, rewards, losses and the model are bit for bit those of the in-line block. A row's
+    dynamics columns count the updates through the previous block (those behind its rewards)."""
+    import torch
+
+    from elden_kitchen.agent.explore.learner import DynamicsLearner
+
+    staged = []
+    inner = DynamicsLearner.add
+    monkeypatch.setattr(
+        DynamicsLearner, "add", lambda self, *a: (staged.append(self._future is not None), inner(self, *a))[1]
+    )
+    inline, overlap = tmp_path / "inline", tmp_path / "overlap"
+    common = ("--train-at", "rollout", "--checkpoint-every", "128")
+    assert train(inline, *common, "--no-overlap-updates") == 0
+    assert not any(staged)
+    staged.clear()
+    assert train(overlap, *common, "--overlap-updates") == 0
+    assert sum(staged) >= 16  # a rollout's steps of 2 envs arrived while a block ran: staged
+    ra, rb = (read_csv(p / "progress.csv") for p in (inline, overlap))
+    assert comparable(ra) == comparable(rb)
+    # warm-up ends at rollout 1's last step: 4 pre-training updates, then 1 pending; 16 per rollout after
+    assert [r["dyn_updates"] for r in ra] == [4, 5, 21, 37]
+    a, b = (torch.load(p / "dynamics.pt", weights_only=True)["state_dict"] for p in (inline, overlap))
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
 def test_an_error_in_a_background_update_is_raised_by_the_next_call():
     from elden_kitchen.agent.explore.config import TrainConfig
     from elden_kitchen.agent.explore.learner import DynamicsLearner
@@ -194,8 +223,13 @@ def test_an_error_in_a_background_update_is_raised_by_the_next_call():
 
     learner._update = broken  # type: ignore[method-assign]
     learner.update_in_background(1)
+    size = len(learner.replay)
+    learner.add(obs[:2], act[:2], nxt[:2])  # staged while the update runs: nothing to raise yet
     with pytest.raises(RuntimeError, match="update failed"):
-        learner.add(obs[:2], act[:2], nxt[:2])
+        _ = learner.updates
+    learner._update = lambda n: None  # type: ignore[method-assign]
+    learner.wait()  # the error was raised once; the staged transitions then enter the replay
+    assert len(learner.replay) == size + 2
     learner.close()
 
 

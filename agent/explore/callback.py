@@ -8,8 +8,12 @@ original's interleaved loop. With `train_at="rollout"` the same number of update
 never change this rollout's rewards (unless `reward_at="rollout"`: then the rollout's intrinsic
 rewards are computed first, in one batch, added to SB3's rollout buffer, and the returns and advantages
 recomputed from the buffer with SB3's own method). Both make the same updates on the same schedule of data;
-`train_at="step"` keeps the reward fresh and costs the same (see the report in `runlog`'s timing
-columns).
+`train_at="step"` keeps the reward fresh. With `train_at="rollout"` the block starts after the
+rollout's row is written, so a row's dynamics columns (`dyn_loss`, `dyn_updates`, `dyn_skipped`,
+`dynamics_s`) describe the updates through the previous block: those behind this rollout's reward.
+With `overlap_updates` the block runs in the learner's background thread beside PPO's update and the
+next rollout's collection (its transitions are staged until the block is done); the next use of the
+model waits for it, at the latest the next rollout's scoring: the same run, bit for bit.
 
 At each rollout's end a row of metrics goes to the CSV log and to SB3's logger (TensorBoard), and
 the progress bar shows the success rate and normalized stage. Each of `rollout_hooks` (see
@@ -90,7 +94,7 @@ class DynamicsCallback(BaseCallback):
         self._steps_at_start = 0
         self._r_int_sum = 0.0
         self._r_int_n = 0
-        self._seconds0 = {"reward": 0.0, "dynamics": 0.0}
+        self._seconds0: dict[str, float] | None = None  # the learner's seconds at the row's start
 
     def _on_rollout_start(self) -> None:
         values = self.logger.name_to_value
@@ -98,7 +102,7 @@ class DynamicsCallback(BaseCallback):
         self._t_rollout = time.perf_counter()
         self._steps_at_start = self.num_timesteps
         self._r_int_sum, self._r_int_n = 0.0, 0
-        if self.learner is not None:
+        if self.learner is not None and self._seconds0 is None:  # else taken before the block began
             self.learner.wait()
             self._seconds0 = dict(self.learner.seconds)
 
@@ -143,9 +147,6 @@ class DynamicsCallback(BaseCallback):
             self._r_int_sum += float(r_int.sum())
         if self.learner is not None:
             self.learner.wait()
-        if self.learner is not None and self._pending:
-            self.learner.update(self._pending)
-            self._pending = 0
         now = time.perf_counter()
         self.wall_s += now - self._t_wall
         self._t_wall = now
@@ -158,7 +159,8 @@ class DynamicsCallback(BaseCallback):
             digest_size=8,
         ).hexdigest()
         lr = self.learner
-        seconds = lr.seconds if lr is not None else self._seconds0
+        seconds0 = self._seconds0 or {"reward": 0.0, "dynamics": 0.0}
+        seconds = lr.seconds if lr is not None else seconds0
         row: dict[str, Any] = {
             "step": self.num_timesteps,
             "episodes": self.episodes,
@@ -180,8 +182,8 @@ class DynamicsCallback(BaseCallback):
             "rollout_digest": digest,
             "steps_per_s": (self.num_timesteps - self._steps_at_start) / max(now - self._t_rollout, 1e-9),
             "wall_s": self.wall_s,
-            "reward_s": seconds["reward"] - self._seconds0["reward"],
-            "dynamics_s": seconds["dynamics"] - self._seconds0["dynamics"],
+            "reward_s": seconds["reward"] - seconds0["reward"],
+            "dynamics_s": seconds["dynamics"] - seconds0["dynamics"],
         }
         self.log.write(row)
         self.last_row = row
@@ -198,6 +200,14 @@ class DynamicsCallback(BaseCallback):
                 success=f"{row['success_rate']:.2f}", stage=f"{row['normalized_stage']:.2f}",
                 r_int=f"{row['r_int_mean']:.3g}", refresh=False,
             )  # fmt: skip
+        self._seconds0 = None
+        if lr is not None and self._pending:  # train_at="rollout": the block, after the row
+            self._seconds0 = dict(lr.seconds)  # the next row's dynamics_s is this block's time
+            if self.config.overlap_updates:
+                lr.update_in_background(self._pending)
+            else:
+                lr.update(self._pending)
+            self._pending = 0
 
     def _probe_graphs(self) -> tuple[np.ndarray | None, np.ndarray | None]:
         lr = self.learner

@@ -205,9 +205,11 @@ class TrainConfig:
     overlap_updates: bool = field(
         default=True,
         metadata=_help(
-            "with train_at=step, run each step's dynamics updates in a background thread beside the next "
-            "policy forward and env step (the same updates on the same data in the same order: results "
-            "are identical; Kitchen-v0, 2 cores: ELDEN's step 1.68x -> 1.32x PPO alone's; off: in line)"
+            "run the dynamics updates in a background thread: with train_at=step each step's beside the "
+            "next policy forward and env step (Kitchen-v0, 2 cores: ELDEN's step 1.68x -> 1.32x PPO "
+            "alone's), with train_at=rollout each rollout's block beside PPO's update and the next "
+            "rollout's collection; the same updates on the same data in the same order: results are "
+            "identical (off: in line)"
         ),
     )
     reward_at: Literal["step", "rollout"] = field(

@@ -120,16 +120,19 @@ class DynamicsLearner:
         self._loss_n = 0
         self._pool: ThreadPoolExecutor | None = None
         self._future: Future[None] | None = None
+        self._staged: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # adds during an update
         self.waited_s = 0.0  # time callers spent blocked on background updates (not saved)
 
     # --- background updates (TrainConfig.overlap_updates) ------------------------------------
     def update_in_background(self, n: int) -> None:
         """`update(n)` in this learner's one background thread, so that the caller's next work (the
-        policy forward, the env step: waiting on env workers, whose cores then share the update)
-        runs beside it. Every other method of the learner waits for it first (`wait`), and so does
-        the next update: the same updates run on the same data in the same order as `update(n)`,
-        with the learner's own random streams, so results are identical. Whoever reads `model`,
-        `method` or `replay` directly calls `wait()` first."""
+        policy forward, the env step: waiting on env workers, whose cores then share the update;
+        with `train_at="rollout"` PPO's own update and the next rollout's collection) runs beside it.
+        `add` meanwhile stages its transitions, and they enter the replay, in order, once the update
+        is done; every other method of the learner waits for it first (`wait`), and so does the next
+        update: the same updates run on the same data in the same order as `update(n)`, with the
+        learner's own random streams, so results are identical. Whoever reads `model`, `method` or
+        `replay` directly calls `wait()` first."""
         self.wait()
         if not self.started or n <= 0:
             return
@@ -142,7 +145,8 @@ class DynamicsLearner:
         self._future = self._pool.submit(self._update, n)
 
     def wait(self) -> None:
-        """Block until the background update is done; its error, if any, is raised here."""
+        """Block until the background update is done (its error, if any, is raised here), then put
+        the transitions `add` staged meanwhile into the replay."""
         future, self._future = self._future, None
         if future is not None:
             t0 = time.perf_counter()
@@ -150,6 +154,9 @@ class DynamicsLearner:
                 future.result()
             finally:
                 self.waited_s += time.perf_counter() - t0
+        staged, self._staged = self._staged, []
+        for batch in staged:
+            self._add(*batch)
 
     def close(self) -> None:
         """Wait for the background update and stop its thread (a later one starts a new thread)."""
@@ -160,8 +167,15 @@ class DynamicsLearner:
 
     # --- data and training -------------------------------------------------------------------
     def add(self, obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray) -> None:
-        """Store a batch of transitions; starts the model once the warm-up is collected."""
+        """Store a batch of transitions; starts the model once the warm-up is collected. While a
+        background update runs (it samples the replay) the batch is staged and stored after it."""
+        if self._future is not None:
+            self._staged.append((np.array(obs), np.array(action), np.array(next_obs)))
+            return
         self.wait()
+        self._add(obs, action, next_obs)
+
+    def _add(self, obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray) -> None:
         act = (
             np.asarray(action)
             .astype(self.replay.action.dtype)
