@@ -122,15 +122,25 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--n-envs", type=int, default=8)
     p.add_argument("--n-steps", type=int, default=100, help="steps per env per rollout")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--penalty", action=argparse.BooleanOptionalAction, default=True,
+        help="time the dynamics updates after the partial-derivative penalty's annealing window, where a "
+        "run spends most of its updates (every dyn_penalty_every-th one with a double backward); "
+        "--no-penalty: before it (lambda 0, how this benchmark timed them before session 11)",
+    )  # fmt: skip
     a = p.parse_args(argv)
     torch.set_num_threads(1)
 
     tmp = Path(tempfile.mkdtemp(prefix="train_step_"))
     base = TrainConfig(
         env=a.env, n_envs=a.n_envs, n_steps=a.n_steps, seed=a.seed, progress=False,
-        warmup_steps=a.n_envs * a.n_steps, pretrain_updates=20, steps=10**9, checkpoint_every=10**9,
+        warmup_steps=a.n_envs * a.n_steps, pretrain_updates=20, checkpoint_every=10**9,
+        # the run's length sets the penalty's annealing window (fractions of its updates): a budget of
+        # the two untimed rollouts puts every timed update past it, as in the bulk of a real run
+        steps=2 * a.n_envs * a.n_steps if a.penalty else 10**9,
     )  # fmt: skip
     runs: dict[str, Timed] = {}
+    lam: dict[str, float] = {}  # the penalty coefficient when the timed updates begin
     for i, v in enumerate(a.variants):
         name, *overrides = v.split("+")
         method, _, score = name.partition(":")
@@ -143,6 +153,9 @@ def main(argv: list[str] | None = None) -> int:
             cfg = cfg.replace(**{key: value.lower() in ("1", "true") if kind is bool else kind(value)})
         runs[v] = Timed(cfg)
         runs[v].learn(2 * base.rollout_size)  # warm-up rollout (model starts at its end) + one more
+        lr = runs[v].run.learner
+        if lr is not None and hasattr(lr.method.config, "lam_schedule"):
+            lam[v] = lr.method.config.lam_schedule(lr.n_batches)(lr.trainer.log.steps)
     times: dict[str, list[dict[str, float]]] = {v: [] for v in runs}
     for _ in range(a.rollouts):
         for v, r in runs.items():
@@ -155,7 +168,8 @@ def main(argv: list[str] | None = None) -> int:
     ref = med.get("none", {}).get("total")
     print(
         f"env {a.env}: {a.n_envs} envs x {a.n_steps} steps per rollout, {a.rollouts} timed turns of "
-        f"{a.per_turn} rollout(s) per variant, median ms per vector step, torch threads 1"
+        f"{a.per_turn} rollout(s) per variant, median ms per vector step, torch threads 1, updates "
+        f"{'after' if a.penalty else 'before'} the penalty's annealing window"
     )
     print(f"| variant | {' | '.join(cols)} | total | steps/s | x PPO alone |")
     print("|---|" + "---|" * (len(cols) + 3))
@@ -163,6 +177,10 @@ def main(argv: list[str] | None = None) -> int:
         ratio = f"{m['total'] / ref:.2f}" if ref else "-"
         cells = " | ".join(f"{m[k] * 1e3:.1f}" for k in cols)
         print(f"| {v} | {cells} | {m['total'] * 1e3:.1f} | {a.n_envs / m['total']:.0f} | {ratio} |")
+    if lam:
+        print(
+            "penalty lambda at the first timed update: " + ", ".join(f"{v} {x:.3g}" for v, x in lam.items())
+        )
     return 0
 
 
