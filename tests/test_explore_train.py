@@ -233,10 +233,15 @@ def test_an_error_in_a_background_update_is_raised_by_the_next_call():
     learner.close()
 
 
-def test_killed_run_resumes_exactly_where_it_stopped(tmp_path):
+@pytest.mark.parametrize(
+    "schedule", [(), ("--train-at", "rollout")], ids=["train_at_step", "train_at_rollout"]
+)
+def test_killed_run_resumes_exactly_where_it_stopped(tmp_path, schedule):
+    """kill -9 after a checkpoint, --resume: the same rows and model as an unbroken run (with
+    train_at=rollout a block may still be running in the background when the checkpoint is due)."""
     ref, killed = tmp_path / "ref", tmp_path / "killed"
     cmd = [sys.executable, "-m", "elden_kitchen.cli", "train", "--method", "elden", "--seed", "0",
-           "--out", str(killed), *TINY]  # fmt: skip
+           "--out", str(killed), *TINY, *schedule]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env={**os.environ})
     ckpt = killed / "checkpoint.pt"
     try:
@@ -253,12 +258,16 @@ def test_killed_run_resumes_exactly_where_it_stopped(tmp_path):
     stopped_at = load_checkpoint(killed)["num_timesteps"]
     assert 32 <= stopped_at < 128
 
-    assert train(killed, "--resume") == 0
-    assert train(ref) == 0
+    assert train(killed, "--resume", *schedule) == 0
+    assert train(ref, *schedule) == 0
     resumed, full = read_csv(killed / "progress.csv"), read_csv(ref / "progress.csv")
     assert [r["step"] for r in resumed] == [32, 64, 96, 128]
     assert comparable(resumed) == comparable(full)  # the rows after the resume point included
     assert json.loads((killed / "summary.json").read_text())["resumed_from"] == stopped_at
+    import torch
+
+    a, b = (torch.load(p / "dynamics.pt", weights_only=True)["state_dict"] for p in (killed, ref))
+    assert all(torch.equal(a[k], b[k]) for k in a)
 
 
 def test_bad_arguments_exit_2_with_the_valid_choices(tmp_path, capsys):
