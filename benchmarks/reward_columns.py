@@ -28,7 +28,7 @@ from elden_kitchen.agent.collect import flatten_obs
 from elden_kitchen.agent.explore.checkpoint import load_checkpoint
 from elden_kitchen.agent.explore.config import TrainConfig, parse_env_kwargs
 from elden_kitchen.agent.explore.learner import DynamicsLearner
-from elden_kitchen.agent.explore.rewards import DensityThreshold, uncertain_factors
+from elden_kitchen.agent.explore.rewards import DensityThreshold, reward_parent_columns, uncertain_factors
 from elden_kitchen.agent.graph import dependency_graph, graph_disagreement_rows, scores_and_outputs
 from elden_kitchen.agent.spec import SpecView
 
@@ -83,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
         scores, raw = scores_and_outputs(m, obs, acts, score=a.score)
         # over the columns the run's reward thresholds (reward_parents "state": the state parents only)
         threshold = DensityThreshold(cfg.target_density).update(
-            scores[..., :n] if cfg.reward_parents == "state" else scores
+            reward_parent_columns(scores, cfg.reward_parents)
         )
     else:
         scores, raw = scores_and_outputs(m, obs, acts)  # (B, E, N, N+1)

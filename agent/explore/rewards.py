@@ -108,6 +108,16 @@ def elden_reward(
     return graph_reward(scores, gate, epsilon, parents)
 
 
+def reward_parent_columns(scores: Tensor, parents: str = "all") -> Tensor:
+    """The parent columns of `scores` (..., N, N+1) that ELDEN's reward reads (`graph_reward`):
+    every one with `parents="all"`, the N state parents (the action column left out) with `"state"`."""
+    if parents == "state":
+        return scores[..., : scores.shape[-2]]
+    if parents != "all":
+        raise ValueError(f"parents must be 'all' or 'state', got {parents!r}")
+    return scores
+
+
 def graph_reward(
     scores: Tensor, gate: Tensor, epsilon: float | DensityThreshold, parents: str = "all"
 ) -> tuple[np.ndarray, RewardStats]:
@@ -115,10 +125,7 @@ def graph_reward(
     factors `gate` (B, N) marks uncertain only. `parents="all"` reads every parent column, the action
     last (the original); `"state"` leaves the action column out of the threshold, the graph and the
     disagreement, so the reward follows the dependencies among state factors only."""
-    if parents == "state":
-        scores = scores[..., : scores.shape[2]]
-    elif parents != "all":
-        raise ValueError(f"parents must be 'all' or 'state', got {parents!r}")
+    scores = reward_parent_columns(scores, parents)
     eps = epsilon.update(scores) if isinstance(epsilon, DensityThreshold) else float(epsilon)
     graph = dependency_graph(scores, eps)
     r = graph_disagreement(graph & gate[:, None, :, None])
