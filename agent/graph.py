@@ -52,8 +52,8 @@ from .model import EnsembleDynamics
 
 __all__ = [
     "INTERVENTION_SHIFTS", "dependency_graph", "dependency_scores", "graph_disagreement", "input_jacobian",
-    "intervention_scores", "output_cotangents", "reduce_jacobian", "score_variant", "scores_and_outputs",
-    "selected_outputs",
+    "intervention_scores", "member_variance", "output_cotangents", "reduce_jacobian", "score_variant",
+    "scores_and_outputs", "selected_outputs",
 ]  # fmt: skip
 
 INTERVENTION_SHIFTS = (0.05, 0.2)
@@ -329,9 +329,10 @@ def dependency_graph(scores: Tensor, epsilon: float) -> Tensor:
     return scores >= epsilon
 
 
-def _member_variance(graph: Tensor) -> Tensor:
-    """(B, E, N, N+1) 0/1 votes -> (B, N, N+1) their unbiased variance over the members (0 for one)."""
-    g = graph.to(torch.get_default_dtype())
+def member_variance(graph: Tensor, dtype: torch.dtype | None = None) -> Tensor:
+    """(B, E, N, N+1) 0/1 votes -> (B, N, N+1) their unbiased variance over the members (0 for one),
+    in `dtype` (default: torch's default dtype). Each entry's share of ELDEN's intrinsic reward."""
+    g = graph.to(torch.get_default_dtype() if dtype is None else dtype)
     return g.var(dim=1, unbiased=True) if g.shape[1] > 1 else torch.zeros_like(g[:, 0])
 
 
@@ -339,7 +340,7 @@ def graph_disagreement_rows(graph: Tensor, exclude_self: bool = True) -> Tensor:
     """`graph_disagreement` split into the child rows it comes from: (B, E, N, N+1) -> (B, N), each
     row's summed member variance over the same entries' count, so the rows sum to
     `graph_disagreement` (up to rounding). Which factors' dependencies the members dispute."""
-    var = _member_variance(graph)
+    var = member_variance(graph)
     n, p = var.shape[1], var.shape[2]
     keep = torch.ones(n, p, dtype=torch.bool, device=var.device)
     if exclude_self:
@@ -351,7 +352,7 @@ def graph_disagreement(graph: Tensor, exclude_self: bool = True) -> Tensor:
     """Ensemble disagreement on a binary graph (B, E, N, N+1) -> (B,): per entry the unbiased
     variance over members of the 0/1 votes, averaged over entries (self entries left out when
     `exclude_self`). ELDEN's intrinsic reward."""
-    var = _member_variance(graph)  # (B, N, N+1)
+    var = member_variance(graph)  # (B, N, N+1)
     if exclude_self:
         n = var.shape[1]
         keep = ~torch.eye(n, var.shape[2], dtype=torch.bool, device=var.device)

@@ -29,7 +29,12 @@ from elden_kitchen.agent.explore.checkpoint import load_checkpoint
 from elden_kitchen.agent.explore.config import TrainConfig, parse_env_kwargs
 from elden_kitchen.agent.explore.learner import DynamicsLearner
 from elden_kitchen.agent.explore.rewards import DensityThreshold, reward_parent_columns, uncertain_factors
-from elden_kitchen.agent.graph import dependency_graph, graph_disagreement_rows, scores_and_outputs
+from elden_kitchen.agent.graph import (
+    dependency_graph,
+    graph_disagreement_rows,
+    member_variance,
+    scores_and_outputs,
+)
 from elden_kitchen.agent.spec import SpecView
 
 
@@ -90,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
         threshold = learner.epsilon
     graph = dependency_graph(scores, threshold)
     gate = uncertain_factors(m, spec, obs, acts, raw)
-    var = (graph & gate[:, None, :, None]).to(torch.float64).var(1, unbiased=True)  # (B, N, N+1)
+    var = member_variance(graph & gate[:, None, :, None], torch.float64)  # (B, N, N+1)
     cols = [*spec.names, "action"]
     off = ~torch.eye(n, n + 1, dtype=torch.bool)
     score = a.score or f"the run's ({m.config.graph_score})"

@@ -13,6 +13,7 @@ from elden_kitchen.agent.graph import (
     graph_disagreement_rows,
     input_jacobian,
     intervention_scores,
+    member_variance,
     reduce_jacobian,
 )
 from elden_kitchen.agent.model import EnsembleDynamics
@@ -116,6 +117,10 @@ def test_graph_and_disagreement():
     rng = torch.Generator().manual_seed(0)
     many = torch.rand((16, 5, 4, 5), generator=rng) > 0.6
     assert torch.allclose(graph_disagreement_rows(many).sum(-1), graph_disagreement(many))
+    # per entry, in the dtype asked for: what benchmarks/reward_columns.py tabulates
+    var = member_variance(g, torch.float64)
+    assert var.dtype == torch.float64 and var[0].tolist() == [[0.0, 0.5, 0.5], [0.0, 0.0, 0.0]]
+    assert member_variance(g[:, :1]).abs().sum() == 0.0
 
 
 def test_scores_ignore_the_next_state():
