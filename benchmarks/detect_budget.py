@@ -10,6 +10,10 @@ The split, batches and schedule are eval-detection's (`run_detection`): episodes
 annealing window is a fraction of `--steps`, so an intermediate budget is a point on the way, not a
 shorter run of its own. After each budget `budget.json` and `budget.md` (pooled table) are rewritten,
 and after the last one `pairs.md` (per (child, parent) ROC AUC of each score) and `elden.pt`.
+`--seen N` also scores N transitions drawn from the training split (threshold still from the
+validation split): detection on data the model was fit on beside the held-out test split, which tells
+a model that cannot generalize from its data (seen >> test) from a score that cannot express the
+labels even where the model fits (seen ~ test).
 `--load OUT/elden.pt` trains nothing: it scores that saved model with `--scores` on the same split and
 prints one row per score (e.g. `attn` on a model trained without it).
 """
@@ -34,12 +38,21 @@ from elden_kitchen.agent.model import EnsembleDynamics
 from elden_kitchen.agent.training import EncodedData, Trainer
 
 
-def score_variant_on(elden: Elden, variant: str, val: TransitionDataset, test: TransitionDataset):
-    """(metrics, test scores) of one `--scores` variant of a trained ELDEN model (`attn`: the Attn
-    baseline read from the same model)."""
+def score_variant_on(
+    elden: Elden,
+    variant: str,
+    val: TransitionDataset,
+    test: TransitionDataset,
+    seen: TransitionDataset | None = None,
+):
+    """(metrics, test scores, metrics on `seen` or None) of one `--scores` variant of a trained ELDEN
+    model (`attn`: the Attn baseline read from the same model); thresholds from `val`."""
     method = Attn.sharing(elden) if variant == "attn" else elden.with_score(variant)
     sv, st = method.dataset_scores(val), method.dataset_scores(test)
-    return evaluate_detection(sv, val.deps, st, test.deps, method.threshold), st
+    on_seen = None
+    if seen is not None:
+        on_seen = evaluate_detection(sv, val.deps, method.dataset_scores(seen), seen.deps, method.threshold)
+    return evaluate_detection(sv, val.deps, st, test.deps, method.threshold), st, on_seen
 
 
 def score_saved(args: argparse.Namespace, data: TransitionDataset) -> None:
@@ -51,7 +64,7 @@ def score_saved(args: argparse.Namespace, data: TransitionDataset) -> None:
     elden.model = model
     elden.eval()
     for variant in args.scores:
-        m, _ = score_variant_on(elden, variant, val, test)
+        m, _, _ = score_variant_on(elden, variant, val, test)
         row = {"model": str(args.load), "score": variant, "roc_auc": m.roc_auc, "f1": m.f1, "precision": m.precision,
                "recall": m.recall, "pair_roc_auc": m.pair_roc_auc}  # fmt: skip
         print(json.dumps(row), flush=True)
@@ -68,7 +81,12 @@ def main() -> None:
     ap.add_argument("--ensemble", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--load", type=Path, default=None, help="score this saved elden.pt instead of training")
+    ap.add_argument(
+        "--seen", type=int, default=0, help="also score this many transitions of the training split"
+    )
     args = ap.parse_args()
+    if args.seen < 0:
+        ap.error(f"--seen must be >= 0, got {args.seen}")
     torch.set_num_threads(1)
     data = TransitionDataset.load(args.data)
     if args.load is not None:
@@ -79,6 +97,10 @@ def main() -> None:
     )
     det = DetectionConfig(methods=("elden",), dynamics=dyn, seed=args.seed)
     train, val, test = data.split(det.split, seed=det.seed)
+    seen = None
+    if args.seen:
+        pick = np.random.default_rng(det.seed).choice(len(train), min(args.seen, len(train)), replace=False)
+        seen = train.subset(np.sort(pick))
     torch.manual_seed(det.seed)
     elden = Elden(data.spec_dict, dyn, seed=det.seed)
     elden.model.fit_normalization(train.obs, train.action, train.next_obs)
@@ -101,13 +123,18 @@ def main() -> None:
         test_scores = {}
         for variant in args.scores:
             s0 = time.perf_counter()
-            m, test_scores[variant] = score_variant_on(elden, variant, val, test)
+            m, test_scores[variant], on_seen = score_variant_on(elden, variant, val, test, seen)
             rows.append(
-                {"batches": done, "score": variant, "roc_auc": m.roc_auc, "f1": m.f1, "precision": m.precision,
-                 "recall": m.recall, "pair_roc_auc": m.pair_roc_auc, "train_seconds": train_s,
-                 "score_seconds": time.perf_counter() - s0}
+                {"batches": done, "score": variant, "split": "test", "roc_auc": m.roc_auc, "f1": m.f1,
+                 "precision": m.precision, "recall": m.recall, "pair_roc_auc": m.pair_roc_auc,
+                 "train_seconds": train_s, "score_seconds": time.perf_counter() - s0}
             )  # fmt: skip
             print(json.dumps(rows[-1]), flush=True)
+            if on_seen is not None:
+                rows.append({**rows[-1], "split": f"train ({len(seen)} seen)", "roc_auc": on_seen.roc_auc,
+                             "f1": on_seen.f1, "precision": on_seen.precision, "recall": on_seen.recall,
+                             "pair_roc_auc": on_seen.pair_roc_auc})  # fmt: skip
+                print(json.dumps(rows[-1]), flush=True)
         t0 = time.perf_counter() - train_s  # scoring time does not count as training
         meta = {
             "data": args.data, "transitions": {"train": len(train), "val": len(val), "test": len(test)},
@@ -119,11 +146,11 @@ def main() -> None:
             f"Data {args.data}: train {len(train)}, validation {len(val)}, test {len(test)} transitions "
             f"(split by episode, seed {args.seed}), labels {meta['labels']}; preset {args.preset}, E={e}, "
             f"batch {b}, {args.steps} batches in all.\n",
-            "| batches | score | ROC AUC | F1 (val thr) | precision | recall | pair ROC AUC | train s |",
-            "|---|---|---|---|---|---|---|---|",
+            "| batches | score | split | ROC AUC | F1 (val thr) | precision | recall | pair ROC AUC | train s |",
+            "|---|---|---|---|---|---|---|---|---|",
         ]
         md += [
-            f"| {r['batches']} | {r['score']} | {r['roc_auc']:.3f} | {r['f1']:.3f} | {r['precision']:.3f} | "
+            f"| {r['batches']} | {r['score']} | {r['split']} | {r['roc_auc']:.3f} | {r['f1']:.3f} | {r['precision']:.3f} | "
             f"{r['recall']:.3f} | {r['pair_roc_auc']:.3f} | {float(r['train_seconds']):.0f} |"
             for r in rows
         ]
