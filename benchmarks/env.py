@@ -15,7 +15,12 @@
   wall-clock figures: they need the cores to be free. Beside them, the bound lock-step stepping puts
   on each layout, from the CPU time of every env step of the in-process run (`lockstep_model`): a
   vector step lasts as long as its slowest worker, so the spread of skill durations, not the
-  workers' overhead, caps the speed-up; one process per env lets the kernel even it out.
+  workers' overhead, caps the speed-up; one process per env lets the kernel even it out. The
+  comparison runs for each of `--envs` (8, 16, 32 envs: the same skill steps each): a worker's
+  share is the sum of more skills, whose spread shrinks, so the bound rises with the vector's size.
+- The ceiling those are measured against: `--workers` free-running processes, each stepping its own
+  env with random skills (no vector, no lock-step, no pipe), against one alone: on a shared or
+  virtual machine the cores themselves may give less than `--workers` times one.
 - Inside the mix's physics (`--no-breakdown` skips it): simulated time per skill, then one more
   replay of the same steps with MuJoCo's stage timers (collision, constraint solver, kinematics, ...),
   the solver's iterations per step, and the contacts per step by geom pair: where a physics step's
@@ -28,7 +33,7 @@
 
 Times are this thread's CPU time (`time.thread_time`) except for the workers: on a shared machine
 other processes then do not inflate them. Run:
-`python benchmarks/env.py [--skills 300] [--low-steps 1000] [--envs 8] [--vec-steps 40] [--workers 2]
+`python benchmarks/env.py [--skills 300] [--low-steps 1000] [--envs 8 16 32] [--vec-steps 40] [--workers 2]
 [--no-breakdown]`.
 """
 
@@ -309,12 +314,77 @@ def lockstep_model(times: np.ndarray, workers: int, cores: int) -> tuple[float, 
     return total / fixed, total / shared
 
 
+def _free_running(barrier, results, n: int, seed: int) -> None:  # a child process of `free_running`
+    env = _make_kitchen()
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    env.step(int(rng.integers(9)))  # warm
+    barrier.wait()
+    t = time.perf_counter()
+    for _ in range(n):
+        _, _, term, trunc, _ = env.step(int(rng.integers(9)))
+        if term or trunc:
+            env.reset()
+    results.put(time.perf_counter() - t)
+
+
+def free_running(procs: int, n: int) -> float:
+    """Wall-clock seconds until `procs` processes, each stepping its own Kitchen-v0 env through the same
+    `n` random skills, are all done: no vector, no lock-step, no pipe: what the machine's cores give."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    barrier, results = ctx.Barrier(procs), ctx.Queue()
+    # The same seed in every process: the same work (the env is deterministic), so only the cores differ.
+    children = [ctx.Process(target=_free_running, args=(barrier, results, n, 0)) for _ in range(procs)]
+    for c in children:
+        c.start()
+    times = [results.get() for _ in children]
+    for c in children:
+        c.join()
+    return max(times)
+
+
+def vector_comparison(n_envs: int, steps: int, workers: int, subproc: bool) -> None:
+    """Prints the wall-clock comparison of `n_envs` envs in one process, in `workers` WorkerVecEnv
+    workers and in one worker per env, with the lock-step bound of each layout (and SB3's
+    SubprocVecEnv with `workers` envs when `subproc`)."""
+    one, times = vec_rate("dummy", n_envs, steps, 1)
+    assert times is not None
+    line = f"Kitchen-v0, {n_envs} envs, random skills, wall clock: 1 process {one:7.1f} skill steps/s"
+    try:
+        many, _ = vec_rate("workers", n_envs, steps, workers)
+        each, _ = vec_rate("workers", n_envs, steps, n_envs)
+    except ImportError:  # a build without WorkerVecEnv
+        print(line)
+    else:
+        print(
+            f"{line}; WorkerVecEnv {workers} workers x {n_envs // workers} envs {many:7.1f} "
+            f"({many / one:.2f}x); {n_envs} workers x 1 env {each:7.1f} ({each / one:.2f}x)"
+        )
+    fixed, shared = lockstep_model(times, workers, workers)
+    print(
+        f"  lock-step bound on {workers} idle cores from these envs' step times (cv "
+        f"{times.std() / times.mean():.2f}): {workers} workers x {n_envs // workers} envs "
+        f"{fixed:.2f}x; one process per env {shared:.2f}x"
+    )
+    if subproc:
+        sub, _ = vec_rate("subproc", workers, steps * n_envs // workers, 1)
+        print(f"  SB3 SubprocVecEnv, {workers} envs in {workers} processes: {sub:7.1f} ({sub / one:.2f}x)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--skills", type=int, default=300, help="skill steps timed per mix")
     ap.add_argument("--low-steps", type=int, default=1000, help="low-level control steps to time")
     ap.add_argument("--resets", type=int, default=30)
-    ap.add_argument("--envs", type=int, default=8, help="envs in the worker comparison")
+    ap.add_argument(
+        "--envs",
+        type=int,
+        nargs="+",
+        default=[8, 16, 32],
+        help="envs in the worker comparison, one comparison per value (lock-step evens out with more)",
+    )
     ap.add_argument("--vec-steps", type=int, default=40, help="vector steps in the worker comparison")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
@@ -360,30 +430,19 @@ def main() -> None:
         f"Kitchen-v0 reset: {np.median(r) * 1e3:.2f} ms median, {r.max() * 1e3:.2f} ms max ({len(r)} resets)"
     )
 
-    one, times = vec_rate("dummy", args.envs, args.vec_steps, 1)
-    assert times is not None
-    line = f"Kitchen-v0, {args.envs} envs, random skills, wall clock: 1 process {one:7.1f} skill steps/s"
-    try:
-        many, _ = vec_rate("workers", args.envs, args.vec_steps, args.workers)
-        each, _ = vec_rate("workers", args.envs, args.vec_steps, args.envs)
-    except ImportError:  # a build without WorkerVecEnv
-        print(line)
-    else:
-        print(
-            f"{line}; WorkerVecEnv {args.workers} workers x {args.envs // args.workers} envs {many:7.1f} "
-            f"({many / one:.2f}x); {args.envs} workers x 1 env {each:7.1f} ({each / one:.2f}x)"
-        )
-    fixed, shared = lockstep_model(times, args.workers, args.workers)
+    # The ceiling: as many free-running processes as workers, each with its own env and skills.
+    n_free = max(1, args.vec_steps * args.envs[0] // args.workers)
+    alone = free_running(1, n_free)
+    together = free_running(args.workers, n_free)
     print(
-        f"  lock-step bound on {args.workers} idle cores from these envs' step times (cv "
-        f"{times.std() / times.mean():.2f}): {args.workers} workers x {args.envs // args.workers} envs "
-        f"{fixed:.2f}x; one process per env {shared:.2f}x"
+        f"Kitchen-v0, free-running processes (each its own env, {n_free} random skills, wall clock): "
+        f"{args.workers} at once {args.workers * alone / together:.2f}x one alone: what {args.workers} "
+        "cores give without lock-step or pipes"
     )
-    if not args.no_subproc:
-        sub, _ = vec_rate("subproc", args.workers, args.vec_steps * args.envs // args.workers, 1)
-        print(
-            f"  SB3 SubprocVecEnv, {args.workers} envs in {args.workers} processes: {sub:7.1f} ({sub / one:.2f}x)"
-        )
+    for k, n_envs in enumerate(args.envs):
+        # The same skill steps for every size: fewer vector steps for the larger vectors.
+        steps = max(1, args.vec_steps * args.envs[0] // n_envs)
+        vector_comparison(n_envs, steps, args.workers, subproc=k == 0 and not args.no_subproc)
 
     busy, _ = low_level(args.low_steps, args.seed)
     _, probe = low_level(args.low_steps, args.seed, probe=True)
