@@ -20,8 +20,9 @@ Cheaper scores (`DynamicsConfig.graph_score`, `graph_top_classes`; the science a
 
 `graph_score="intervention"` is no derivative: the model answers the counterfactual question the
 simulator's labels ask (`intervention_scores`). Each parent is intervened on in the input (every
-continuous slot shifted by +-`INTERVENTION_SHIFTS` of its input std, every other class of a
-categorical input, every other discrete action) and the child's score is the largest change of its
+continuous slot shifted by +-`INTERVENTION_SHIFTS` of its input std, or by sizes given per slot in
+its own unit (`slot_shifts`: e.g. the kitchen's counterfactual labels' own 1 and 4 cm, 0.02 and 0.5 rad),
+every other class of a categorical input, every other discrete action) and the child's score is the largest change of its
 predicted next value (standardized change; class probabilities for categorical outputs) over the
 parent's interventions. It sees a threshold dependency (the pot on the burner, melt reaching 1),
 where a derivative of a saturated prediction vanishes, at the cost of one forward per intervention.
@@ -42,6 +43,7 @@ included (metrics drop them).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import torch
@@ -182,18 +184,26 @@ def reduce_jacobian(
 
 
 def _interventions(
-    model: EnsembleDynamics, shifts: tuple[float, ...]
+    model: EnsembleDynamics,
+    shifts: tuple[float, ...],
+    slot_shifts: Sequence[Sequence[float]] | None = None,
 ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
     """Edits of the flat token input (T * Dmax): per intervention k its parent token (K,), and the
-    slots it sets (K, T*D) bool, to what (K, T*D), and what it adds to the others (K, T*D)."""
+    slots it sets (K, T*D) bool, to what (K, T*D), and what it adds to the others (K, T*D).
+    `slot_shifts` (one sequence per flat state slot, in the slot's own unit) replaces `shifts` (in
+    input stds) on the continuous state slots; an empty one leaves its slot alone."""
     lay = model.layout
     width = lay.t * lay.d_max
-    cont = list(lay.in_cont_dst)
+    std = model.in_std.detach().cpu().double().numpy()
+    cont: list[tuple[int, Sequence[float]]] = []
+    for pos, src in zip(lay.in_cont_dst.tolist(), lay.in_cont_src.tolist()):
+        own = shifts if slot_shifts is None else tuple(float(v) / float(std[src]) for v in slot_shifts[src])
+        cont.append((pos, own))
     if not model.spec.action_n:
-        cont += range(lay.act_base, lay.act_base + model.spec.action_size)
+        cont += [(pos, shifts) for pos in range(lay.act_base, lay.act_base + model.spec.action_size)]
     parent, setm, setv, add = [], [], [], []
-    for pos in cont:
-        for d in shifts:
+    for pos, own_sizes in cont:
+        for d in own_sizes:
             for sign in (1.0, -1.0):
                 a = torch.zeros(width, dtype=torch.float64)  # exact shifts in a float64 model
                 a[pos] = sign * d
@@ -239,14 +249,25 @@ def intervention_scores(
     action: Any,
     shifts: tuple[float, ...] = INTERVENTION_SHIFTS,
     rows: int = 2048,
+    slot_shifts: Sequence[Sequence[float]] | None = None,
 ) -> Tensor:
     """Each member's intervention scores (B, E, N, N+1) for raw flat states (B, D) and actions (see
     the module docstring): score[b, e, j, i] = max over parent i's interventions and child j's
     output slots of |value after the intervention - value at the visited input|. `rows` bounds the
-    samples per forward (memory)."""
+    samples per forward (memory).
+
+    `slot_shifts`: the interventions' sizes per flat state slot in the slot's own unit (metres,
+    radians, progress), both ways, instead of `shifts` input stds on every continuous slot; an
+    empty entry leaves its slot unintervened. E.g. the sizes a simulator's counterfactual labels
+    use (`elden_kitchen.counterfactual.intervention_sizes`), so the model is asked the labels'
+    own question. Categorical inputs and the action are intervened as without it."""
+    if slot_shifts is not None and len(slot_shifts) != model.spec.flat_size:
+        raise ValueError(
+            f"slot_shifts needs one entry per flat state slot ({model.spec.flat_size}), got {len(slot_shifts)}"
+        )
     x = model.encode(obs, action)  # (B, T, D)
     b, t, d = x.shape
-    parent, setm, setv, add = _interventions(model, tuple(shifts))
+    parent, setm, setv, add = _interventions(model, tuple(shifts), slot_shifts)
     base = _output_values(model, model(x).raw)  # (E, B, N, O)
     k = len(parent)
     flat = x.reshape(b, t * d)

@@ -13,6 +13,7 @@ whose score is a likelihood (pCMI); the others ignore it.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import numpy as np
@@ -22,7 +23,7 @@ from torch import Tensor, nn
 from .config import BaselineConfig, DynamicsConfig
 from .data import TransitionDataset
 from .errors import AgentConfigError
-from .graph import dependency_scores, score_variant
+from .graph import dependency_scores, intervention_scores, score_variant
 from .model import EnsembleDynamics, Targets
 from .spec import FactorSpecLike, SpecView
 from .training import EncodedData, StepContext, Trainer, TrainLog, jacobian_penalty, mixup
@@ -154,24 +155,33 @@ class Elden(DetectionMethod):
     def member_scores(self, obs: Any, action: Any, next_obs: Any = None) -> Tensor:
         return dependency_scores(self.model, obs, action)
 
-    def with_score(self, variant: str) -> EldenScore:
+    def with_score(self, variant: str, slot_shifts: Sequence[Sequence[float]] | None = None) -> EldenScore:
         """This trained model scored with another graph score (`graph.score_variant`: e.g.
-        `jacobian`, `probe:1:top2`), sharing the weights: compare scores at no training cost."""
-        return EldenScore(self, variant)
+        `jacobian`, `probe:1:top2`), sharing the weights: compare scores at no training cost.
+        `slot_shifts` (only with `intervention`): the interventions' sizes per flat state slot in
+        its own unit (`graph.intervention_scores`)."""
+        return EldenScore(self, variant, slot_shifts)
 
 
 class EldenScore(Elden):
     """An ELDEN model (shared, already trained) scored with a given graph score variant."""
 
-    def __init__(self, elden: Elden, variant: str):
+    def __init__(self, elden: Elden, variant: str, slot_shifts: Sequence[Sequence[float]] | None = None):
         self.variant_config = score_variant(variant)  # raises on an unknown name, before any work
+        if slot_shifts is not None and self.variant_config["graph_score"] != "intervention":
+            raise ValueError(
+                f"slot_shifts sizes the interventions of the `intervention` score, not {variant!r}"
+            )
         super().__init__(elden.spec, elden.config.replace(**self.variant_config), elden.baseline, elden.seed)
         self.model = elden.model
         self.log = elden.log
-        self.name = f"elden:{variant}"  # type: ignore[misc]
+        self.slot_shifts = slot_shifts
+        self.name = f"elden:{variant}" + (":sized" if slot_shifts is not None else "")  # type: ignore[misc]
 
     def member_scores(self, obs: Any, action: Any, next_obs: Any = None) -> Tensor:
         v = self.variant_config
+        if self.slot_shifts is not None:
+            return intervention_scores(self.model, obs, action, slot_shifts=self.slot_shifts)
         return dependency_scores(
             self.model, obs, action, score=v["graph_score"], top=v["graph_top_classes"],
             probes=v.get("graph_probes", 1),

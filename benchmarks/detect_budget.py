@@ -1,6 +1,7 @@
 """ELDEN's detection quality against its training budget, in one run: one model trained for `--steps`
 batches, scored with each `--scores` variant (a graph score of `graph.score_variant`, or `attn`: the
-Attn baseline, read from the same model) at every `--eval-at` budget on the same split.
+Attn baseline, read from the same model; `intervention:labels`: the intervention score with the
+counterfactual labels' own intervention sizes) at every `--eval-at` budget on the same split.
 
     .venv/bin/python benchmarks/detect_budget.py --data runs/cf/kitchen_cf.npz --out runs/cf/budget \
         --preset kitchen-cpu --steps 20000 --eval-at 2000 5000 10000 20000 --scores jacobian intervention
@@ -36,6 +37,12 @@ from elden_kitchen.agent.method import Elden
 from elden_kitchen.agent.metrics import evaluate_detection, roc_auc
 from elden_kitchen.agent.model import EnsembleDynamics
 from elden_kitchen.agent.training import EncodedData, Trainer
+from elden_kitchen.counterfactual import intervention_sizes
+
+LABEL_SIZED = "intervention:labels"
+"""The `intervention` score with the counterfactual labels' own intervention sizes per slot
+(`elden_kitchen.counterfactual.intervention_sizes`: 1 and 4 cm, 5 and 20 mm, 0.02 and 0.5 rad, ...)
+instead of 0.05 and 0.2 input stds on every continuous slot."""
 
 
 def score_variant_on(
@@ -47,7 +54,12 @@ def score_variant_on(
 ):
     """(metrics, test scores, metrics on `seen` or None) of one `--scores` variant of a trained ELDEN
     model (`attn`: the Attn baseline read from the same model); thresholds from `val`."""
-    method = Attn.sharing(elden) if variant == "attn" else elden.with_score(variant)
+    if variant == "attn":
+        method = Attn.sharing(elden)
+    elif variant == LABEL_SIZED:  # the model asked the labels' own interventions, sized as they are
+        method = elden.with_score("intervention", slot_shifts=intervention_sizes(val.spec_dict))
+    else:
+        method = elden.with_score(variant)
     sv, st = method.dataset_scores(val), method.dataset_scores(test)
     on_seen = None
     if seen is not None:

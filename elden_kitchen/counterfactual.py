@@ -94,6 +94,42 @@ PENETRATION = 1e-3
 DIRECTIONS = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (-1.0, 0.0, 0.0), (0.0, -1.0, 0.0))
 """Directions a position shift tries, first valid wins (world frame)."""
 
+_SIZES: Mapping[str, tuple[tuple[float, ...], ...]] = {
+    "pos": (SHIFTS, SHIFTS, ()),  # horizontal shifts only (`DIRECTIONS`): x, y; z is not intervened
+    "quat": ((), (), (), ()),  # orientations are not intervened
+    "opening": (GRIPPER_SHIFTS,),
+    "melt": (PROGRESS_SHIFTS,),
+    "heat": (PROGRESS_SHIFTS,),
+    "cook": ((),),  # set through the meatball's status classes, not shifted
+    "angle": (ANGLE_SHIFTS,),
+}
+
+
+def intervention_sizes(spec: Mapping[str, Any]) -> list[tuple[float, ...]]:
+    """The labels' intervention sizes per flat state slot of a Kitchen-v0 factor spec (the spec dict
+    of `elden_kitchen.factors` or of a saved dataset), each in its slot's unit: positions x and y
+    `SHIFTS` [m], the gripper opening `GRIPPER_SHIFTS` [m], melt and heat `PROGRESS_SHIFTS`, the
+    switch angle `ANGLE_SHIFTS` [rad]; an empty tuple for the slots the labels do not shift (z,
+    orientations, cook, and categorical variables, whose interventions are their other classes).
+    What a model is asked so that it answers the labels' own question
+    (`agent.graph.intervention_scores(slot_shifts=...)`). Raises ValueError on a variable it does
+    not know (a spec of another env)."""
+    out: list[tuple[float, ...]] = []
+    for f in spec["factors"]:
+        for v in f["variables"]:
+            if v["kind"] == "categorical":
+                out.append(())
+                continue
+            sizes = _SIZES.get(v["name"])
+            if sizes is None or len(sizes) != v["size"]:
+                raise ValueError(
+                    f"no counterfactual intervention size for {f['name']}.{v['name']} (size {v['size']}); "
+                    f"this table covers Kitchen-v0's variables: {', '.join(_SIZES)}"
+                )
+            out.extend(sizes)
+    return out
+
+
 TOLERANCES: Mapping[str, float] = {
     "pos": 2e-3,  # [m]
     "quat": 0.02,  # [rad], angle between the rotations
@@ -467,4 +503,5 @@ __all__ = [
     "CounterfactualResult",
     "Intervention",
     "changed_children",
+    "intervention_sizes",
 ]

@@ -232,3 +232,41 @@ def test_intervention_scores_are_the_prediction_changes_under_each_parent_s_inte
     assert torch.allclose(s[:, :, :, 0], by_hand_a.permute(1, 0, 2), rtol=0, atol=1e-12)
     # Categorical outputs are compared as probabilities: a change is at most 1.
     assert float(s[:, :, 2].max()) <= 1.0
+
+
+def test_intervention_sizes_per_slot_in_the_slot_s_own_unit():
+    """`slot_shifts` sizes each continuous state slot's interventions in its own unit: sizes of 0.05
+    and 0.2 of each slot's std are the default score exactly; no sizes leave a slot unintervened;
+    categorical parents and the action are intervened as without them."""
+    spec = mixed_spec()  # flat state: a.p (2), b.p (1), b.s (categorical), c.k (categorical)
+    m = _model(spec)
+    obs, act, _ = random_batch(spec, 5, seed=6)
+    std = m.in_std.tolist()
+    default = intervention_scores(m, obs, act)
+    cont = {0, 1, 2}
+    sized = [(0.05 * std[k], 0.2 * std[k]) if k in cont else () for k in range(spec.flat_size)]
+    assert torch.allclose(intervention_scores(m, obs, act, slot_shifts=sized), default, rtol=0, atol=1e-12)
+    # a.p unintervened: factor a's column is 0; b keeps its class interventions, c and the action theirs
+    none_on_a = [() if k in (0, 1) else sized[k] for k in range(spec.flat_size)]
+    s = intervention_scores(m, obs, act, slot_shifts=none_on_a)
+    assert (s[..., 0] == 0).all() and torch.equal(s[..., 1:], default[..., 1:])
+    with pytest.raises(ValueError, match="one entry per flat state slot"):
+        intervention_scores(m, obs, act, slot_shifts=sized[:-1])
+
+
+def test_a_trained_elden_scored_with_sized_interventions():
+    """`Elden.with_score("intervention", slot_shifts=...)` scores the same model with the sizes given;
+    sizes for a derivative score are refused."""
+    from elden_kitchen.agent.method import Elden
+
+    spec = mixed_spec()
+    elden = Elden(spec, tiny_config(), seed=0)
+    elden.model = _model(spec)
+    obs, act, _ = random_batch(spec, 4, seed=7)
+    none_on_a = [(), (), (0.1,), (), ()]
+    scored = elden.with_score("intervention", slot_shifts=none_on_a)
+    assert scored.name == "elden:intervention:sized"
+    want = intervention_scores(elden.model, obs, act, slot_shifts=none_on_a)
+    assert torch.equal(scored.member_scores(obs, act), want) and (want[..., 0] == 0).all()
+    with pytest.raises(ValueError, match="sizes the interventions"):
+        elden.with_score("jacobian", slot_shifts=none_on_a)

@@ -8,7 +8,15 @@ from test_sim import LAYOUT, butter_in_pot, pot_on_burner, set_switch
 
 import elden_kitchen  # noqa: F401
 from elden_kitchen.cooking import KitchenState
-from elden_kitchen.counterfactual import TOLERANCES, CounterfactualLabeller
+from elden_kitchen.counterfactual import (
+    ANGLE_SHIFTS,
+    GRIPPER_SHIFTS,
+    PROGRESS_SHIFTS,
+    SHIFTS,
+    TOLERANCES,
+    CounterfactualLabeller,
+    intervention_sizes,
+)
 from elden_kitchen.dependencies import ACTION, F
 from elden_kitchen.errors import ConfigError
 from elden_kitchen.kitchen_skills import (
@@ -223,3 +231,32 @@ def test_the_large_switch_shift_crosses_the_latch_band_even_from_the_hinge_limit
     new, c = float(sim.data.qpos[sim.ids.switch_qpos]), sim.cooking
     assert new <= c.switch_off_angle if angle >= 0 else new >= c.switch_on_angle
     assert sim.cooking_state == before.cooking  # the latch follows during the skill, not at the write
+
+
+def test_intervention_sizes_follow_the_labels_interventions_slot_by_slot():
+    """What the labels shift, and by how much, per flat slot of Kitchen-v0's state (the sizes a model
+    is asked with in `intervention_scores(slot_shifts=...)`)."""
+    env = gym.make("elden_kitchen/Kitchen-v0")
+    spec = env.unwrapped.factor_spec.to_dict()
+    sizes = intervention_sizes(spec)
+    flat = env.unwrapped.factor_spec.flat_size
+    assert len(sizes) == flat
+    at = {}
+    k = 0
+    for f in spec["factors"]:
+        for v in f["variables"]:
+            at[f"{f['name']}.{v['name']}"] = sizes[k : k + v["size"]]
+            k += v["size"]
+    for factor in ("eef", "butter", "meatball", "pot", "stove", "switch"):
+        assert at[f"{factor}.pos"] == [SHIFTS, SHIFTS, ()]  # horizontal shifts only
+    assert at["gripper.opening"] == [GRIPPER_SHIFTS]
+    assert at["butter.melt"] == [PROGRESS_SHIFTS] and at["stove.heat"] == [PROGRESS_SHIFTS]
+    assert at["switch.angle"] == [ANGLE_SHIFTS]
+    for name in ("eef.quat", "butter.quat", "pot.quat", "meatball.cook", "meatball.status", "stove.on"):
+        assert all(s == () for s in at[name]), name
+    other = {
+        "factors": [{"name": "car", "variables": [{"name": "wetness", "size": 1, "kind": "continuous"}]}]
+    }
+    with pytest.raises(ValueError, match=r"car\.wetness"):
+        intervention_sizes(other)
+    env.close()
