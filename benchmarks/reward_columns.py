@@ -137,11 +137,13 @@ def main(argv: list[str] | None = None) -> int:
     rows = graph_disagreement_rows(g & gate[:, None, :, None]).to(torch.float64)  # (B, N)
     reward = rows.sum(-1)
     by_action = [float(reward[torch.as_tensor(acts == k)].mean()) for k in np.unique(acts)]
+    low, high = min(by_action), max(by_action)
+    ratio = f"{high / low:.2f}" if low > 0 else "unbounded: an action earns nothing"
     say(
         f"\nmean raw reward {float(reward.mean()):.5f}: transitions that changed the state "
         f"{float(reward[torch.as_tensor(changed)].mean()):.5f}, that did not "
-        f"{float(reward[torch.as_tensor(~changed)].mean()):.5f}; per action {min(by_action):.5f} to "
-        f"{max(by_action):.5f} (max / min {max(by_action) / max(min(by_action), 1e-300):.2f})"
+        f"{float(reward[torch.as_tensor(~changed)].mean()):.5f}; per action {low:.5f} to "
+        f"{high:.5f} (max / min {ratio})"
     )
     say("\nper child row: mean raw reward, and per row its share of that reward / how often its gate is on")
     say(f"| action | state | n | mean reward | {' | '.join(spec.names)} |")
