@@ -18,6 +18,8 @@
   workers' overhead, caps the speed-up; one process per env lets the kernel even it out. The
   comparison runs for each of `--envs` (8, 16, 32 envs: the same skill steps each): a worker's
   share is the sum of more skills, whose spread shrinks, so the bound rises with the vector's size.
+  The layouts run in `--turns` rounds and each speed-up is the median of the rounds' ratios: on a
+  shared host one round's one-process rate can be far off the next one's.
 - The ceiling those are measured against: `--workers` free-running processes, each stepping its own
   env with random skills (no vector, no lock-step, no pipe), against one alone: on a shared or
   virtual machine the cores themselves may give less than `--workers` times one.
@@ -33,7 +35,7 @@
 
 Times are this thread's CPU time (`time.thread_time`) except for the workers: on a shared machine
 other processes then do not inflate them. Run:
-`python benchmarks/env.py [--skills 300] [--low-steps 1000] [--envs 8 16 32] [--vec-steps 40] [--workers 2]
+`python benchmarks/env.py [--skills 300] [--low-steps 1000] [--envs 8 16 32] [--vec-steps 40] [--workers 2] [--turns 3]
 [--no-breakdown]`.
 """
 
@@ -345,23 +347,39 @@ def free_running(procs: int, n: int) -> float:
     return max(times)
 
 
-def vector_comparison(n_envs: int, steps: int, workers: int, subproc: bool) -> None:
+def vector_comparison(n_envs: int, steps: int, workers: int, subproc: bool, turns: int = 3) -> None:
     """Prints the wall-clock comparison of `n_envs` envs in one process, in `workers` WorkerVecEnv
     workers and in one worker per env, with the lock-step bound of each layout (and SB3's
-    SubprocVecEnv with `workers` envs when `subproc`)."""
-    one, times = vec_rate("dummy", n_envs, steps, 1)
+    SubprocVecEnv with `workers` envs when `subproc`). The layouts run in `turns` rounds, one after
+    the other within each; each speed-up is the median over the rounds of the layout's rate over
+    that round's one-process rate (a shared host's speed drifts between rounds, less within one)."""
+    ones, manys, eachs, times = [], [], [], None
+    for _ in range(turns):
+        one, t = vec_rate("dummy", n_envs, steps, 1)
+        times = t if times is None else np.concatenate([times, t])
+        ones.append(one)
+        try:
+            manys.append(vec_rate("workers", n_envs, steps, workers)[0])
+            eachs.append(vec_rate("workers", n_envs, steps, n_envs)[0])
+        except ImportError:  # a build without WorkerVecEnv
+            pass
     assert times is not None
-    line = f"Kitchen-v0, {n_envs} envs, random skills, wall clock: 1 process {one:7.1f} skill steps/s"
-    try:
-        many, _ = vec_rate("workers", n_envs, steps, workers)
-        each, _ = vec_rate("workers", n_envs, steps, n_envs)
-    except ImportError:  # a build without WorkerVecEnv
-        print(line)
-    else:
+    one = float(np.median(ones))
+    line = (
+        f"Kitchen-v0, {n_envs} envs, random skills, wall clock, median of {turns} rounds: 1 process "
+        f"{one:7.1f} skill steps/s"
+    )
+    if manys:
+        many = float(np.median(np.array(manys) / np.array(ones)))
+        each = float(np.median(np.array(eachs) / np.array(ones)))
         print(
-            f"{line}; WorkerVecEnv {workers} workers x {n_envs // workers} envs {many:7.1f} "
-            f"({many / one:.2f}x); {n_envs} workers x 1 env {each:7.1f} ({each / one:.2f}x)"
+            f"{line}; WorkerVecEnv {workers} workers x {n_envs // workers} envs {many:.2f}x, "
+            f"{n_envs} workers x 1 env {each:.2f}x (per round: "
+            + ", ".join(f"{m / o:.2f}/{e / o:.2f}" for o, m, e in zip(ones, manys, eachs))
+            + ")"
         )
+    else:
+        print(line)
     fixed, shared = lockstep_model(times, workers, workers)
     print(
         f"  lock-step bound on {workers} idle cores from these envs' step times (cv "
@@ -387,6 +405,7 @@ def main() -> None:
     )
     ap.add_argument("--vec-steps", type=int, default=40, help="vector steps in the worker comparison")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--turns", type=int, default=3, help="rounds of the worker comparison (median)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument(
         "--no-subproc", action="store_true", help="skip SB3's SubprocVecEnv (one process per env)"
@@ -442,7 +461,7 @@ def main() -> None:
     for k, n_envs in enumerate(args.envs):
         # The same skill steps for every size: fewer vector steps for the larger vectors.
         steps = max(1, args.vec_steps * args.envs[0] // n_envs)
-        vector_comparison(n_envs, steps, args.workers, subproc=k == 0 and not args.no_subproc)
+        vector_comparison(n_envs, steps, args.workers, k == 0 and not args.no_subproc, args.turns)
 
     busy, _ = low_level(args.low_steps, args.seed)
     _, probe = low_level(args.low_steps, args.seed, probe=True)
