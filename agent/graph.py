@@ -194,11 +194,13 @@ def _interventions(
     input stds) on the continuous state slots; an empty one leaves its slot alone."""
     lay = model.layout
     width = lay.t * lay.d_max
-    std = model.in_std.detach().cpu().double().numpy()
-    cont: list[tuple[int, Sequence[float]]] = []
-    for pos, src in zip(lay.in_cont_dst.tolist(), lay.in_cont_src.tolist()):
-        own = shifts if slot_shifts is None else tuple(float(v) / float(std[src]) for v in slot_shifts[src])
-        cont.append((pos, own))
+    cont: list[tuple[int, Sequence[float]]] = [(pos, shifts) for pos in lay.in_cont_dst.tolist()]
+    if slot_shifts is not None:  # the slot's own unit -> input stds
+        std = model.in_std.detach().cpu().double().numpy()
+        cont = [
+            (pos, tuple(float(v) / float(std[src]) for v in slot_shifts[src]))
+            for pos, src in zip(lay.in_cont_dst.tolist(), lay.in_cont_src.tolist())
+        ]
     if not model.spec.action_n:
         cont += [(pos, shifts) for pos in range(lay.act_base, lay.act_base + model.spec.action_size)]
     parent, setm, setv, add = [], [], [], []

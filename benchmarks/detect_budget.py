@@ -67,6 +67,12 @@ def score_variant_on(
     return evaluate_detection(sv, val.deps, st, test.deps, method.threshold), st, on_seen
 
 
+def _metric_fields(m) -> dict[str, float]:
+    """The pooled detection figures of one `evaluate_detection` result, as a table row's fields."""
+    return {"roc_auc": m.roc_auc, "f1": m.f1, "precision": m.precision, "recall": m.recall,
+            "pair_roc_auc": m.pair_roc_auc}  # fmt: skip
+
+
 def score_saved(args: argparse.Namespace, data: TransitionDataset) -> None:
     """Score a saved model (`--load`) with each `--scores` variant on `--data`'s validation/test split."""
     model = EnsembleDynamics.load(args.load)
@@ -77,8 +83,7 @@ def score_saved(args: argparse.Namespace, data: TransitionDataset) -> None:
     elden.eval()
     for variant in args.scores:
         m, _, _ = score_variant_on(elden, variant, val, test)
-        row = {"model": str(args.load), "score": variant, "roc_auc": m.roc_auc, "f1": m.f1, "precision": m.precision,
-               "recall": m.recall, "pair_roc_auc": m.pair_roc_auc}  # fmt: skip
+        row = {"model": str(args.load), "score": variant, **_metric_fields(m)}
         print(json.dumps(row), flush=True)
 
 
@@ -137,15 +142,12 @@ def main() -> None:
             s0 = time.perf_counter()
             m, test_scores[variant], on_seen = score_variant_on(elden, variant, val, test, seen)
             rows.append(
-                {"batches": done, "score": variant, "split": "test", "roc_auc": m.roc_auc, "f1": m.f1,
-                 "precision": m.precision, "recall": m.recall, "pair_roc_auc": m.pair_roc_auc,
+                {"batches": done, "score": variant, "split": "test", **_metric_fields(m),
                  "train_seconds": train_s, "score_seconds": time.perf_counter() - s0}
             )  # fmt: skip
             print(json.dumps(rows[-1]), flush=True)
             if on_seen is not None:
-                rows.append({**rows[-1], "split": f"train ({len(seen)} seen)", "roc_auc": on_seen.roc_auc,
-                             "f1": on_seen.f1, "precision": on_seen.precision, "recall": on_seen.recall,
-                             "pair_roc_auc": on_seen.pair_roc_auc})  # fmt: skip
+                rows.append({**rows[-1], "split": f"train ({len(seen)} seen)", **_metric_fields(on_seen)})
                 print(json.dumps(rows[-1]), flush=True)
         t0 = time.perf_counter() - train_s  # scoring time does not count as training
         meta = {

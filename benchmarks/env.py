@@ -449,7 +449,7 @@ def main() -> None:
         f"Kitchen-v0 reset: {np.median(r) * 1e3:.2f} ms median, {r.max() * 1e3:.2f} ms max ({len(r)} resets)"
     )
 
-    # The ceiling: as many free-running processes as workers, each with its own env and skills.
+    # The ceiling: as many free-running processes as workers, each with its own env, the same skills.
     n_free = max(1, args.vec_steps * args.envs[0] // args.workers)
     alone = free_running(1, n_free)
     together = free_running(args.workers, n_free)
