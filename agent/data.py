@@ -141,6 +141,38 @@ class TransitionDataset:
             dict(meta or {}),
         )
 
+    @classmethod
+    def concat(
+        cls, parts: Sequence[TransitionDataset], meta: Mapping[str, Any] | None = None
+    ) -> TransitionDataset:
+        """The transitions of `parts` one after another, episodes renumbered so that each part's
+        episodes follow the previous part's (0, 1, ... in order); `meta` defaults to the first
+        part's. DatasetError when the parts are of different factor specs."""
+        if not parts:
+            raise DatasetError("concat needs at least one dataset")
+        first = parts[0]
+        for k, d in enumerate(parts[1:], 1):
+            if d.spec_dict != first.spec_dict:
+                raise DatasetError(
+                    f"dataset {k} has another factor spec than dataset 0 "
+                    f"({d.meta.get('env_id', '?')} vs {first.meta.get('env_id', '?')}); "
+                    "only transitions of one env can be joined"
+                )
+        offset, episodes = 0, []
+        for d in parts:
+            _, renumbered = np.unique(d.episode, return_inverse=True)
+            episodes.append(renumbered.reshape(-1) + offset)
+            offset += d.n_episodes
+        return cls(
+            np.concatenate([d.obs for d in parts]),
+            np.concatenate([d.action for d in parts]),
+            np.concatenate([d.next_obs for d in parts]),
+            np.concatenate([d.deps for d in parts]),
+            np.concatenate(episodes).astype(np.int64),
+            first.spec_dict,
+            dict(first.meta if meta is None else meta),
+        )
+
     @property
     def spec(self) -> SpecView:
         return SpecView.from_dict(self.spec_dict)

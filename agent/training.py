@@ -27,6 +27,7 @@ from torch import Tensor
 
 from .data import TransitionDataset
 from .errors import AgentConfigError
+from .memory import keep_freed_memory
 from .model import EnsembleDynamics, Targets
 
 
@@ -149,6 +150,7 @@ class Trainer:
     """Adam over a method's parameters, one batch per ensemble member per step."""
 
     def __init__(self, method: Trainable, seed: int = 0, n_batches: int | None = None):
+        keep_freed_memory()  # the next batch reuses this one's freed activations (agent.memory)
         self.method = method
         cfg = method.model.config
         self.config = cfg

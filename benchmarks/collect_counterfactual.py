@@ -17,8 +17,6 @@ import re
 import time
 from pathlib import Path
 
-import numpy as np
-
 import elden_kitchen  # noqa: F401
 from elden_kitchen.agent.collect import collect
 from elden_kitchen.agent.data import TransitionDataset
@@ -36,23 +34,10 @@ def merge(out: Path) -> TransitionDataset:
     if not paths:
         raise SystemExit(f"no chunks {out.stem}.chunk*.npz beside {out}")
     parts = [TransitionDataset.load(p) for p in paths]
-    offset, episodes = 0, []
-    for d in parts:
-        episodes.append(d.episode + offset)
-        offset += int(d.episode.max()) + 1
-    meta = dict(parts[0].meta)
-    meta.update(chunks=len(parts), seeds=[d.meta.get("seed") for d in parts], episodes=offset)
-    data = TransitionDataset.from_arrays(
-        parts[0].spec_dict,
-        np.concatenate([d.obs for d in parts]),
-        np.concatenate([d.action for d in parts]),
-        np.concatenate([d.next_obs for d in parts]),
-        np.concatenate([d.deps for d in parts]),
-        np.concatenate(episodes),
-        meta,
-    )
+    data = TransitionDataset.concat(parts)
+    data.meta.update(chunks=len(parts), seeds=[d.meta.get("seed") for d in parts], episodes=data.n_episodes)
     data.save(out)
-    print(f"merged {len(parts)} chunks, {len(data)} transitions, {offset} episodes -> {out}")
+    print(f"merged {len(parts)} chunks, {len(data)} transitions, {data.n_episodes} episodes -> {out}")
     return data
 
 

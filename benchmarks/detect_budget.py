@@ -17,6 +17,9 @@ a model that cannot generalize from its data (seen >> test) from a score that ca
 labels even where the model fits (seen ~ test).
 `--load OUT/elden.pt` trains nothing: it scores that saved model with `--scores` on the same split and
 prints one row per score (e.g. `attn` on a model trained without it).
+`--extra-train A.npz ...` adds those datasets' transitions to the training split (the normalization
+is fit on all of it; their labels are never read): whether more, cheaply collected data (rule labels,
+no re-runs) lifts detection on the counterfactual test split.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from elden_kitchen.agent.baselines import Attn
 from elden_kitchen.agent.config import DynamicsConfig
 from elden_kitchen.agent.data import TransitionDataset
 from elden_kitchen.agent.detection import DetectionConfig
+from elden_kitchen.agent.errors import DatasetError
 from elden_kitchen.agent.method import Elden
 from elden_kitchen.agent.metrics import evaluate_detection, roc_auc
 from elden_kitchen.agent.model import EnsembleDynamics
@@ -101,6 +105,14 @@ def main() -> None:
     ap.add_argument(
         "--seen", type=int, default=0, help="also score this many transitions of the training split"
     )
+    ap.add_argument(
+        "--extra-train",
+        type=Path,
+        nargs="+",
+        default=[],
+        help="datasets of the same env whose transitions join the training split (their labels are "
+        "not read): e.g. a fast rule-labelled collection beside a counterfactual one",
+    )
     args = ap.parse_args()
     if args.seen < 0:
         ap.error(f"--seen must be >= 0, got {args.seen}")
@@ -115,9 +127,16 @@ def main() -> None:
     det = DetectionConfig(methods=("elden",), dynamics=dyn, seed=args.seed)
     train, val, test = data.split(det.split, seed=det.seed)
     seen = None
-    if args.seen:
+    if args.seen:  # drawn from the labelled split only: the extra datasets' labels may mean otherwise
         pick = np.random.default_rng(det.seed).choice(len(train), min(args.seen, len(train)), replace=False)
         seen = train.subset(np.sort(pick))
+    labelled_train = len(train)
+    if args.extra_train:
+        try:
+            extra = [TransitionDataset.load(p) for p in args.extra_train]
+            train = TransitionDataset.concat([train, *extra])
+        except DatasetError as err:
+            raise SystemExit(f"--extra-train: {err}") from None
     torch.manual_seed(det.seed)
     elden = Elden(data.spec_dict, dyn, seed=det.seed)
     elden.model.fit_normalization(train.obs, train.action, train.next_obs)
@@ -151,13 +170,20 @@ def main() -> None:
                 print(json.dumps(rows[-1]), flush=True)
         t0 = time.perf_counter() - train_s  # scoring time does not count as training
         meta = {
-            "data": args.data, "transitions": {"train": len(train), "val": len(val), "test": len(test)},
+            "data": args.data, "extra_train": [str(p) for p in args.extra_train],
+            "transitions": {"train": len(train), "labelled train": labelled_train, "val": len(val), "test": len(test)},
             "labels": data.meta.get("env_kwargs", {}), "preset": args.preset, "dynamics": dyn.to_dict(),
             "seed": args.seed, "rows": rows,
         }  # fmt: skip
         (args.out / "budget.json").write_text(json.dumps(meta, indent=1))
         md = [
-            f"Data {args.data}: train {len(train)}, validation {len(val)}, test {len(test)} transitions "
+            f"Data {args.data}: train {len(train)}"
+            + (
+                f" ({labelled_train} of it, plus {', '.join(map(str, args.extra_train))})"
+                if args.extra_train
+                else ""
+            )
+            + f", validation {len(val)}, test {len(test)} transitions "
             f"(split by episode, seed {args.seed}), labels {meta['labels']}; preset {args.preset}, E={e}, "
             f"batch {b}, {args.steps} batches in all.\n",
             "| batches | score | split | ROC AUC | F1 (val thr) | precision | recall | pair ROC AUC | train s |",

@@ -93,6 +93,31 @@ def test_split_is_by_episode_and_seeded(data):
         data.subset(data.episode == 0).split()
 
 
+def test_concat_joins_splits_back_with_their_episodes_kept_apart(data):
+    tr, va, te = data.split((0.8, 0.1, 0.1), seed=0)
+    joined = TransitionDataset.concat([te, tr])
+    assert len(joined) == len(te) + len(tr)
+    assert joined.n_episodes == te.n_episodes + tr.n_episodes
+    # episodes renumbered 0, 1, ... in order, each part's after the previous part's
+    assert np.array_equal(np.unique(joined.episode), np.arange(joined.n_episodes))
+    assert (np.diff(joined.episode) >= 0).all()
+    assert set(joined.episode[: len(te)]) == set(range(te.n_episodes))
+    # every transition kept with its own arrays, in order
+    for name in ("obs", "action", "next_obs", "deps"):
+        assert np.array_equal(getattr(joined, name), np.concatenate([getattr(te, name), getattr(tr, name)]))
+    # an episode of a part stays one episode: the boundaries are where the parts had them
+    for part, rows in ((te, slice(0, len(te))), (tr, slice(len(te), None))):
+        starts = np.flatnonzero(np.diff(part.episode)) + 1
+        assert np.array_equal(np.flatnonzero(np.diff(joined.episode[rows])) + 1, starts)
+    assert joined.meta == te.meta
+    assert TransitionDataset.concat([va], {"note": 1}).meta == {"note": 1}
+    other = make_synthetic_dataset(50, seed=0, action="continuous")
+    with pytest.raises(DatasetError, match="another factor spec"):
+        TransitionDataset.concat([te, other])
+    with pytest.raises(DatasetError, match="at least one"):
+        TransitionDataset.concat([])
+
+
 def test_collector_is_seeded_and_keeps_episode_boundaries(data):
     again = make_synthetic_dataset(1000, seed=3)
     assert np.array_equal(again.obs, data.obs) and np.array_equal(again.action, data.action)
