@@ -16,6 +16,12 @@ Groups, each against its own first row (today's configuration; `exploration` per
   every 4th update), today's (priorities from the update's own forward, fused Adam), and today's with
   4x larger batches (4x fewer updates at the same sample count).
 
+`--memory both` (the default) runs every group twice over, in two processes timed in turns with each
+other: one with glibc's malloc defaults (`ELDEN_KITCHEN_KEEP_FREED_MEMORY=0`, how every figure before
+session 13 was taken) and one keeping freed memory (`agent.memory`, the package's default since); "x
+today" is against the group's first row under glibc's defaults in both. `--memory kept` / `default`
+times one of them in this process.
+
 Every row trains on the same random transitions of the env's own factor spec (`synthetic.
 random_transitions`, so cost, not fit, is measured) from the same initial weights, with the penalty on
 from the first step. Rows are timed in turns (a, b, c, a, b, c, ...) so that load from other jobs falls
@@ -26,6 +32,8 @@ anything on a shared machine.
 from __future__ import annotations
 
 import argparse
+import multiprocessing as mp
+import os
 import statistics
 import time
 from collections.abc import Callable
@@ -37,6 +45,7 @@ import torch
 
 from elden_kitchen.agent.config import DynamicsConfig
 from elden_kitchen.agent.data import TransitionDataset
+from elden_kitchen.agent.memory import ENV_VAR, keep_freed_memory
 from elden_kitchen.agent.method import Elden, nll_total
 from elden_kitchen.agent.spec import SpecView
 from elden_kitchen.agent.synthetic import random_transitions
@@ -182,6 +191,54 @@ def build(group: str, steps: int) -> list[Row]:
     raise SystemExit(f"unknown group {group!r}; valid: {', '.join(GROUPS)}")
 
 
+def _run_row(r: Row) -> float:
+    torch.set_num_threads(r.threads)
+    torch.set_float32_matmul_precision(r.precision)
+    t0 = time.perf_counter()
+    r.step()
+    return time.perf_counter() - t0
+
+
+def _row_server(conn: Any, group: str, steps: int, keep: bool) -> None:
+    """A spawned process's side of `--memory both`: build the group (after choosing its malloc
+    settings), warm every row up, then time row k for each k received until None."""
+    os.environ[ENV_VAR] = "1" if keep else "0"  # read by the first Trainer
+    rows = build(group, steps)
+    for r in rows:
+        _run_row(r)
+    conn.send([(r.label, r.samples, r.updates, r.head) for r in rows])
+    while (k := conn.recv()) is not None:
+        conn.send(_run_row(rows[k]))
+
+
+def time_both_memories(group: str, steps: int, repeats: int) -> tuple[list[Row], list[Row]]:
+    """The group's rows under glibc's defaults and with freed memory kept, each set in its own
+    spawned process; every turn times row k in one process, then in the other."""
+    ctx = mp.get_context("spawn")
+    conns, procs = [], []
+    for keep in (False, True):
+        here, there = ctx.Pipe()
+        proc = ctx.Process(target=_row_server, args=(there, group, steps, keep), daemon=True)
+        proc.start()
+        conns.append(here)
+        procs.append(proc)
+    try:
+        sets = []
+        for c in conns:
+            sets.append([Row(label, lambda: None, n, u, head=h) for label, n, u, h in c.recv()])
+        for _ in range(repeats):
+            for k in range(len(sets[0])):
+                for c, rows in zip(conns, sets):
+                    c.send(k)
+                    rows[k].times.append(c.recv())
+        return sets[0], sets[1]
+    finally:
+        for c in conns:
+            c.send(None)
+        for proc in procs:
+            proc.join(timeout=30)
+
+
 def time_in_turns(rows: list[Row], repeats: int) -> None:
     for r in rows:  # warm-up
         torch.set_num_threads(r.threads)
@@ -247,23 +304,40 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--profile", choices=GROUPS, default=None, help="split one step of a group's model into parts"
     )
+    p.add_argument(
+        "--memory",
+        choices=("both", "kept", "default"),
+        default="both",
+        help="glibc malloc settings: both (two processes in turns), kept (agent.memory) or default",
+    )
     a = p.parse_args(argv)
     torch.set_num_threads(1)
     if a.profile:
         profile(a.profile, max(a.repeats, 5))
         return 0
     for group in a.groups:
-        rows = build(group, a.steps)
-        time_in_turns(rows, a.repeats)
-        base = None
-        print(f"\n{group} ({a.steps} updates per call, {a.repeats} calls in turns, median)")
+        if a.memory == "both":
+            default, kept = time_both_memories(group, a.steps, a.repeats)
+            sets = {"glibc defaults": default, "freed memory kept": kept}
+            where = "two processes in turns"
+        else:
+            os.environ[ENV_VAR] = "1" if a.memory == "kept" else "0"
+            rows = build(group, a.steps)
+            time_in_turns(rows, a.repeats)
+            sets = {"freed memory kept" if keep_freed_memory() else "glibc defaults": rows}
+            where = "in turns"
+        print(f"\n{group} ({a.steps} updates per call, {a.repeats} calls {where}, median)")
         print(f"  {'configuration':<52} {'ms/update':>10} {'samples/s':>10} {'x today':>8}")
-        for r in rows:
-            t = statistics.median(r.times)
-            per_update = t / r.updates
-            rate = r.samples * r.updates / t
-            base = rate if r.head or base is None else base
-            print(f"  {r.label:<52} {1e3 * per_update:10.1f} {rate:10,.0f} {rate / base:8.2f}")
+        first = next(iter(sets.values()))
+        for name, rows in sets.items():
+            print(f"  [{name}]")
+            base = None
+            for r, r0 in zip(rows, first):
+                t = statistics.median(r.times)
+                rate = r.samples * r.updates / t
+                if r.head or base is None:  # the head's rate in the first set (glibc's defaults)
+                    base = r0.samples * r0.updates / statistics.median(r0.times)
+                print(f"  {r.label:<52} {1e3 * t / r.updates:10.1f} {rate:10,.0f} {rate / base:8.2f}")
     return 0
 
 
