@@ -89,6 +89,7 @@ def collect(
     env_id: str | None = None,
     variable_level: bool = False,
     env_kwargs: Mapping[str, Any] | None = None,
+    reruns_out: str | None = None,
 ) -> TransitionDataset:
     """Run the env's scripted policy (with random actions mixed in) for `max_transitions` steps.
 
@@ -98,6 +99,12 @@ def collect(
     `variable_level` is reserved for variable-level labels, which no env provides yet. `env_kwargs`
     are passed to `gymnasium.make` (e.g. `{"labels": "counterfactual"}` for Kitchen-v0) and recorded
     in the dataset's metadata.
+
+    `reruns_out`: also save the interventional transitions an env reports in
+    `info["counterfactual_reruns"]` (Kitchen-v0 with `labels="counterfactual"`: each valid re-run,
+    (observation after the intervention, action, next observation)) as a dataset of their own at that
+    path, each in the episode of the transition it re-ran, with no labels (`deps` all False,
+    `meta["labels"] = "none"`). Training data only: its `deps` are not ground truth.
     """
     if max_transitions < 1:
         raise AgentConfigError(f"max_transitions must be >= 1, got {max_transitions}")
@@ -139,6 +146,7 @@ def collect(
 
         bar = tqdm(total=max_transitions, desc=f"collect {name or ''}".strip(), unit="tr")
     t, episode, n_random = 0, 0, 0
+    reruns: list[tuple[np.ndarray, Any, np.ndarray, int]] = []
     try:
         while t < max_transitions:
             obs, _ = e.reset(seed=seed if episode == 0 else None)
@@ -163,6 +171,16 @@ def collect(
                         f"info['local_dependencies'] must have shape ({n}, {n + 1}) (child x parents "
                         f"+ action), got {deps.shape}"
                     )
+                if reruns_out is not None:
+                    if "counterfactual_reruns" not in info:
+                        raise DatasetError(
+                            "reruns_out: the env reports no info['counterfactual_reruns']; make "
+                            "Kitchen-v0 with labels='counterfactual' (env_kwargs)"
+                        )
+                    for r_obs, r_action, r_next in info["counterfactual_reruns"]:
+                        reruns.append(
+                            (flatten_obs(spec, r_obs), r_action, flatten_obs(spec, r_next), episode)
+                        )
                 next_flat = flatten_obs(spec, next_obs)
                 obs_buf[t], next_buf[t], deps_buf[t], ep_buf[t] = flat, next_flat, deps, episode
                 act_buf[t] = action
@@ -192,4 +210,16 @@ def collect(
     )
     if out is not None:
         data.save(out)
+    if reruns_out is not None:
+        k = len(reruns)
+        rerun_data = TransitionDataset.from_arrays(
+            spec_to_dict(base.factor_spec),
+            np.array([r[0] for r in reruns], np.float32).reshape(k, d),
+            np.array([r[1] for r in reruns]).reshape(k, *act_buf.shape[1:]),
+            np.array([r[2] for r in reruns], np.float32).reshape(k, d),
+            np.zeros((k, n, n + 1), bool),
+            np.array([r[3] for r in reruns], np.int64),
+            {**meta, "labels": "none", "reruns_of": out},
+        )
+        rerun_data.save(reruns_out)
     return data

@@ -7,6 +7,10 @@ for `elden-kitchen eval-detection --data <out>`.
 
     MUJOCO_GL=egl .venv/bin/python benchmarks/collect_counterfactual.py --out runs/cf/kitchen_cf.npz --chunks 8 --chunk 200
     .venv/bin/python benchmarks/collect_counterfactual.py --out runs/cf/kitchen_cf.npz --merge
+
+`--reruns` also keeps the labeller's valid re-runs as interventional transitions (`collect`'s
+`reruns_out`): `<out stem>.reruns.chunk<k>.npz` per chunk, merged into `<out stem>.reruns.npz` (no
+labels; training data for `detect_budget.py --extra-train`).
 """
 
 from __future__ import annotations
@@ -24,6 +28,10 @@ from elden_kitchen.agent.data import TransitionDataset
 
 def _chunk_path(out: Path, k: int) -> Path:
     return out.with_name(f"{out.stem}.chunk{k}.npz")
+
+
+def _reruns_path(out: Path) -> Path:
+    return out.with_name(f"{out.stem}.reruns.npz")
 
 
 def merge(out: Path) -> TransitionDataset:
@@ -49,6 +57,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--random-fraction", type=float, default=0.2)
     ap.add_argument("--merge", action="store_true", help="only merge the chunks on disk")
+    ap.add_argument("--reruns", action="store_true", help="also keep the re-runs as transitions")
     args = ap.parse_args()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     if not args.merge:
@@ -65,9 +74,12 @@ def main() -> None:
                 progress=False,
                 out=str(path),
                 env_kwargs={"labels": "counterfactual"},
+                reruns_out=str(_chunk_path(_reruns_path(args.out), k)) if args.reruns else None,
             )
             print(f"chunk {k}: {args.chunk} transitions in {time.time() - t0:.0f} s -> {path}", flush=True)
     merge(args.out)
+    if args.reruns or glob.glob(str(_chunk_path(_reruns_path(args.out), 0))):
+        merge(_reruns_path(args.out))
 
 
 if __name__ == "__main__":

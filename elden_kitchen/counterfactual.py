@@ -162,12 +162,15 @@ class Intervention:
 class CounterfactualResult:
     """matrix: (N, N + 1) bool child x (parents, action); run / invalid: per parent column, how many
     interventions were re-run and how many were rejected as physically invalid (or diverged);
-    effects: per intervention, (its name, the children it changed, or None if invalid)."""
+    effects: per intervention, (its name, the children it changed, or None if invalid); reruns: the
+    valid re-runs as transitions, (observation after the intervention, skill run, next observation):
+    interventional data, e.g. to train a model on (`Kitchen-v0`'s `info["counterfactual_reruns"]`)."""
 
     matrix: np.ndarray
     run: np.ndarray
     invalid: np.ndarray
     effects: tuple[tuple[str, tuple[str, ...] | None], ...] = ()
+    reruns: tuple[tuple[dict[str, np.ndarray], int, dict[str, np.ndarray]], ...] = ()
 
 
 def changed_children(
@@ -232,16 +235,19 @@ class CounterfactualLabeller:
         run = np.zeros(N + 1, dtype=np.int64)
         invalid = np.zeros(N + 1, dtype=np.int64)
         effects: list[tuple[str, tuple[str, ...] | None]] = []
+        reruns: list[tuple[dict[str, np.ndarray], int, dict[str, np.ndarray]]] = []
         try:
             sim.set_state(before)
             self._held = skills.held()
             for iv in self.interventions(before, action):
-                next_obs = self.rerun(before, action, iv, prev_obs)
+                start: dict[str, dict[str, np.ndarray]] = {}
+                next_obs = self.rerun(before, action, iv, prev_obs, start)
                 parent = (*FACTORS, "action")[iv.parent]
                 if next_obs is None:
                     invalid[iv.parent] += 1
                     effects.append((f"{parent}: {iv.name}", None))
                     continue
+                reruns.append((start["obs"], action if iv.action is None else iv.action, next_obs))
                 run[iv.parent] += 1
                 changed = changed_children(self._slices, factual, next_obs)
                 matrix[:, iv.parent] |= changed
@@ -251,7 +257,7 @@ class CounterfactualLabeller:
             sim.set_state(after)
             skills.last_result, skills.last_target = last_result, last_target
         np.fill_diagonal(matrix[:, :N], False)
-        return CounterfactualResult(matrix, run, invalid, tuple(effects))
+        return CounterfactualResult(matrix, run, invalid, tuple(effects), tuple(reruns))
 
     def rerun(
         self,
@@ -259,9 +265,11 @@ class CounterfactualLabeller:
         action: int,
         intervention: Intervention | None,
         prev_obs: Mapping[str, np.ndarray],
+        start: dict[str, dict[str, np.ndarray]] | None = None,
     ) -> dict[str, np.ndarray] | None:
         """Restore `before`, apply `intervention` (None: none), run the skill; the next observation, or
-        None when the intervention is physically invalid or the re-run diverged."""
+        None when the intervention is physically invalid or the re-run diverged. With `start`, its
+        "obs" entry is set to the observation the skill starts from (after the intervention)."""
         sim = self.sim
         sim.set_state(before)
         skill = action
@@ -270,6 +278,8 @@ class CounterfactualLabeller:
                 return None
             if intervention.action is not None:
                 skill = intervention.action
+        if start is not None:
+            start["obs"] = observe(sim, dict(prev_obs))
         try:
             self.skills.run(skill)
         except PhysicsError:

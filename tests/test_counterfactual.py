@@ -15,6 +15,7 @@ from elden_kitchen.counterfactual import (
     SHIFTS,
     TOLERANCES,
     CounterfactualLabeller,
+    changed_children,
     intervention_sizes,
 )
 from elden_kitchen.dependencies import ACTION, F
@@ -97,6 +98,41 @@ def test_counterfactual_labels_leave_the_trajectory_unchanged():
         runs.append(out)
     for a, b in zip(*runs):
         assert all(np.array_equal(a[k], b[k]) for k in a)
+
+
+def test_the_reruns_are_the_transitions_the_labels_were_read_from():
+    """info["counterfactual_reruns"]: one (intervened start, skill, next observation) per valid re-run;
+    each label column is the OR of the changes its re-runs show against the factual next state."""
+    env = _env()
+    prev = env._last_obs
+    n_interventions = len(env._labeller.interventions(env.sim.get_state(), MOVE_TO_BUTTER))
+    obs, _, _, _, info = env.step(MOVE_TO_BUTTER)
+    reruns, deps = info["counterfactual_reruns"], info["local_dependencies"]
+    assert 0 < len(reruns) <= n_interventions
+    slices = {
+        f.name: {v.name: f.variable_slice(v.name) for v in f.variables} for f in env.factor_spec.factors
+    }
+    union = np.zeros_like(deps)
+    tool_shifts = []
+    for start, skill, nxt in reruns:
+        assert set(start) == set(nxt) == set(obs)
+        moved = [n for n in F if not np.array_equal(start[n], prev[n])]
+        if skill == MOVE_TO_BUTTER:  # an intervention on one factor (the empty hand carries nothing)
+            assert len(moved) == 1, moved
+            parent = F[moved[0]]
+            if moved == ["eef"]:
+                tool_shifts.append(float(np.linalg.norm(start["eef"][:3] - prev["eef"][:3])))
+                assert np.allclose(start["eef"][3:], prev["eef"][3:], atol=1e-6)  # orientation kept
+        else:  # another skill from the factual state
+            assert moved == []
+            parent = ACTION
+        union[:, parent] |= changed_children(slices, obs, nxt)
+    np.fill_diagonal(union[:, : len(F)], False)
+    assert np.allclose(sorted(tool_shifts), SHIFTS, atol=1e-3)  # the small and the large shift
+    assert np.array_equal(union, deps)
+    rules = gym.make("elden_kitchen/Kitchen-v0").unwrapped
+    rules.reset(seed=0)
+    assert "counterfactual_reruns" not in rules.step(DROP)[4]
 
 
 def test_same_seed_same_labels():
@@ -260,3 +296,27 @@ def test_intervention_sizes_follow_the_labels_interventions_slot_by_slot():
     with pytest.raises(ValueError, match=r"car\.wetness"):
         intervention_sizes(other)
     env.close()
+
+
+def test_the_collector_keeps_the_reruns_as_an_unlabelled_dataset(tmp_path):
+    from elden_kitchen.agent.collect import collect
+    from elden_kitchen.agent.data import TransitionDataset
+    from elden_kitchen.agent.errors import DatasetError
+
+    out, reruns = tmp_path / "cf.npz", tmp_path / "cf.reruns.npz"
+    data = collect(
+        "elden_kitchen/Kitchen-v0", max_transitions=3, seed=2, progress=False, out=str(out),
+        env_kwargs={"labels": "counterfactual"}, reruns_out=str(reruns),
+    )  # fmt: skip
+    r = TransitionDataset.load(reruns)
+    assert 3 * 20 < len(r) <= 3 * 40  # about 30 valid re-runs per step
+    assert not r.deps.any() and r.meta["labels"] == "none"
+    assert set(r.episode) <= set(data.episode)
+    # only the re-runs of another skill start exactly at a factual state (8 other skills per step);
+    # every other one starts from an intervened copy of it
+    same_start = (r.obs[:, None, :] == data.obs[None, :, :]).all(-1).any(1)
+    assert same_start.sum() == 3 * 8  # the 8 other skills of each step
+    with pytest.raises(DatasetError, match="labels='counterfactual'"):
+        collect(
+            "elden_kitchen/Kitchen-v0", max_transitions=1, progress=False, reruns_out=str(tmp_path / "x.npz")
+        )

@@ -455,7 +455,11 @@ class KitchenEnv(_KitchenBase):
     position 2 mm, orientation 0.02 rad, opening 1 mm, switch angle 0.01 rad, melt/cook/heat 0.01,
     categorical: any change. Deterministic (no randomness), exact restores (an unintervened re-run is
     bit for bit the factual step), about 30 re-runs per step; the rule labels are then in
-    `info["local_dependencies_rules"]`. For evaluation only.
+    `info["local_dependencies_rules"]`. For evaluation only. The valid re-runs themselves are in
+    `info["counterfactual_reruns"]`, each (observation after the intervention, skill, next
+    observation) with the observations in the env's own Dict layout: interventional transitions (from
+    states the policy did not visit, re-simulated), for studies of what observational data cannot
+    identify; they carry no labels.
 
     ## Arguments
     See `KitchenEnvConfig`: `cooking`, `layout`, `end_on_failure`, `variable_level`, `labels`
@@ -603,8 +607,10 @@ class KitchenEnv(_KitchenBase):
             deps = rules = None if tracker is None else tracker.matrix(report.targets, carried=report.carried)
             extra: dict[str, Any] = {}
             if self._labeller is not None and before is not None:
-                deps = self._labeller.label(before, index, obs_before).matrix
+                cf = self._labeller.label(before, index, obs_before)
+                deps = cf.matrix
                 extra["local_dependencies_rules"] = rules
+                extra["counterfactual_reruns"] = cf.reruns
             result = report.result
             extra["skill"] = {
                 "name": self.skill_names[index],
