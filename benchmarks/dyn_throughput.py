@@ -16,8 +16,9 @@ Groups, each against its own first row (today's configuration; `exploration` per
   every 4th update), today's (priorities from the update's own forward, fused Adam), and today's with
   4x larger batches (4x fewer updates at the same sample count).
 
-`--memory both` (the default) runs every group twice over, in two processes timed in turns with each
-other: one with glibc's malloc defaults (`ELDEN_KITCHEN_KEEP_FREED_MEMORY=0`, how every figure before
+`--memory both` (the default) runs every row twice, each time alone in a spawned process (so no other
+row's allocations tune glibc's adaptive thresholds for it), timed in turns with each other: one with
+glibc's malloc defaults (`ELDEN_KITCHEN_KEEP_FREED_MEMORY=0`, how every figure before
 session 13 was taken) and one keeping freed memory (`agent.memory`, the package's default since); "x
 today" is against the group's first row under glibc's defaults in both. `--memory kept` / `default`
 times one of them in this process.
@@ -38,6 +39,7 @@ import statistics
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -144,46 +146,67 @@ def exploration_row(
 
 
 def build(group: str, steps: int) -> list[Row]:
+    return [make() for make in row_makers(group, steps)]
+
+
+def row_makers(group: str, steps: int) -> list[Callable[[], Row]]:
+    """The group's rows, each to be built when called (one row alone in a process: `--memory both`)."""
     if group == "kitchen-detection":
         spec = env_spec("elden_kitchen/Kitchen-v0")
         k = DynamicsConfig.kitchen()
         return [
-            detection_row("Table 2 Kitchen, width 128 (today)", spec, k, steps),
-            detection_row("  penalty every 4th step", spec, k.replace(penalty_every=4), steps),
-            detection_row("  fused Adam", spec, k, steps, fused_adam=True),
-            detection_row(
-                "kitchen_cpu(): width 32, penalty every 4th", spec, DynamicsConfig.kitchen_cpu(), steps
+            partial(detection_row, "Table 2 Kitchen, width 128 (today)", spec, k, steps),
+            partial(detection_row, "  penalty every 4th step", spec, k.replace(penalty_every=4), steps),
+            partial(detection_row, "  fused Adam", spec, k, steps, fused_adam=True),
+            partial(
+                detection_row,
+                "kitchen_cpu(): width 32, penalty every 4th",
+                spec,
+                DynamicsConfig.kitchen_cpu(),
+                steps,
             ),
-            detection_row(
-                "  width 32, penalty every step", spec, DynamicsConfig.kitchen_cpu(penalty_every=1), steps
+            partial(
+                detection_row,
+                "  width 32, penalty every step",
+                spec,
+                DynamicsConfig.kitchen_cpu(penalty_every=1),
+                steps,
             ),
-            detection_row("  width 128, 2 torch threads", spec, k, steps, threads=2),  # last: OpenMP spins
+            partial(
+                detection_row, "  width 128, 2 torch threads", spec, k, steps, threads=2
+            ),  # last: OpenMP spins
         ]
     if group == "grid-detection":
         spec = env_spec("elden_kitchen/Thawing-v0")
         g = DynamicsConfig.grid()
         return [
-            detection_row("Table 2 grid, width 64 (today)", spec, g, steps),
-            detection_row("  penalty every 4th step", spec, g.replace(penalty_every=4), steps),
-            detection_row("grid_cpu(): width 32, penalty every 4th", spec, DynamicsConfig.grid_cpu(), steps),
+            partial(detection_row, "Table 2 grid, width 64 (today)", spec, g, steps),
+            partial(detection_row, "  penalty every 4th step", spec, g.replace(penalty_every=4), steps),
+            partial(
+                detection_row,
+                "grid_cpu(): width 32, penalty every 4th",
+                spec,
+                DynamicsConfig.grid_cpu(),
+                steps,
+            ),
         ]
     if group == "exploration":
-        rows = []
+        rows: list[Callable[[], Row]] = []
         for env in ("elden_kitchen/Kitchen-v0", "elden_kitchen/Thawing-v0"):
             name = env.split("/")[1]
             rows += [
-                exploration_row(
+                partial(exploration_row,
                     f"{name} learner, width 32, batch 32 (session 3)", env, steps, per_priority="after",
                     fused_adam=False,
                 ),
-                exploration_row(
+                partial(exploration_row,
                     "  penalty every 4th update (session 4)", env, steps, penalty_every=4,
                     per_priority="after", fused_adam=False,
                 ),
-                exploration_row(
+                partial(exploration_row,
                     "  + priorities from the update's forward, fused Adam (today)", env, steps, penalty_every=4
                 ),
-                exploration_row(
+                partial(exploration_row,
                     "  today, batch 128, 4x fewer updates", env, max(1, steps // 4), batch=128, penalty_every=4
                 ),
             ]  # fmt: skip
@@ -199,41 +222,46 @@ def _run_row(r: Row) -> float:
     return time.perf_counter() - t0
 
 
-def _row_server(conn: Any, group: str, steps: int, keep: bool) -> None:
-    """A spawned process's side of `--memory both`: build the group (after choosing its malloc
-    settings), warm every row up, then time row k for each k received until None."""
+def _row_server(conn: Any, group: str, steps: int, k: int, keep: bool) -> None:
+    """A spawned process's side of `--memory both`: build row k of the group alone (after choosing
+    the malloc settings: no other row's allocations tune glibc's adaptive thresholds here), warm it
+    up, then time it once per message until None."""
     os.environ[ENV_VAR] = "1" if keep else "0"  # read by the first Trainer
-    rows = build(group, steps)
-    for r in rows:
-        _run_row(r)
-    conn.send([(r.label, r.samples, r.updates, r.head) for r in rows])
-    while (k := conn.recv()) is not None:
-        conn.send(_run_row(rows[k]))
+    r = row_makers(group, steps)[k]()
+    _run_row(r)
+    conn.send((r.label, r.samples, r.updates, r.head))
+    while conn.recv() is not None:
+        conn.send(_run_row(r))
 
 
 def time_both_memories(group: str, steps: int, repeats: int) -> tuple[list[Row], list[Row]]:
-    """The group's rows under glibc's defaults and with freed memory kept, each set in its own
-    spawned process; every turn times row k in one process, then in the other."""
+    """The group's rows under glibc's defaults and with freed memory kept, each row under each setting
+    in a spawned process of its own; every turn times row k under one setting, then the other."""
     ctx = mp.get_context("spawn")
-    conns, procs = [], []
-    for keep in (False, True):
-        here, there = ctx.Pipe()
-        proc = ctx.Process(target=_row_server, args=(there, group, steps, keep), daemon=True)
-        proc.start()
-        conns.append(here)
-        procs.append(proc)
+    n = len(row_makers(group, steps))
+    conns: dict[tuple[int, bool], Any] = {}
+    procs = []
+    for k in range(n):
+        for keep in (False, True):
+            here, there = ctx.Pipe()
+            proc = ctx.Process(target=_row_server, args=(there, group, steps, k, keep), daemon=True)
+            proc.start()
+            conns[k, keep] = here
+            procs.append(proc)
     try:
-        sets = []
-        for c in conns:
-            sets.append([Row(label, lambda: None, n, u, head=h) for label, n, u, h in c.recv()])
+        sets: tuple[list[Row], list[Row]] = ([], [])
+        for k in range(n):
+            for keep in (False, True):
+                label, samples, updates, head = conns[k, keep].recv()
+                sets[keep].append(Row(label, lambda: None, samples, updates, head=head))
         for _ in range(repeats):
-            for k in range(len(sets[0])):
-                for c, rows in zip(conns, sets):
-                    c.send(k)
-                    rows[k].times.append(c.recv())
-        return sets[0], sets[1]
+            for k in range(n):
+                for keep in (False, True):
+                    conns[k, keep].send(True)
+                    sets[keep][k].times.append(conns[k, keep].recv())
+        return sets
     finally:
-        for c in conns:
+        for c in conns.values():
             c.send(None)
         for proc in procs:
             proc.join(timeout=30)
