@@ -347,7 +347,7 @@ def main(argv: list[str] | None = None) -> int:
         if a.memory == "both":
             default, kept = time_both_memories(group, a.steps, a.repeats)
             sets = {"glibc defaults": default, "freed memory kept": kept}
-            where = "two processes in turns"
+            where = "in turns, each row alone in a process per setting"
         else:
             os.environ[ENV_VAR] = "1" if a.memory == "kept" else "0"
             rows = build(group, a.steps)
