@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, cast
@@ -130,11 +131,18 @@ def run_detection(
     config: DetectionConfig | None = None,
     out_dir: str | os.PathLike[str] | None = None,
     progress: bool = True,
+    extra_train: Sequence[TransitionDataset] = (),
 ) -> DetectionResult:
     """Train and evaluate every configured method on `data`; with `out_dir`, write the reports after
-    each method (so a run stopped in a later method's training keeps the finished methods' reports)."""
+    each method (so a run stopped in a later method's training keeps the finished methods' reports).
+    `extra_train`: datasets of the same env whose transitions join the training split (their labels
+    are never read; e.g. interventional re-runs, `collect(reruns_out=...)`); the validation and test
+    splits stay `data`'s. `n_transitions["train"]` counts them, `["extra train"]` them alone."""
     cfg = config or DetectionConfig()
     train, val, test = data.split(cfg.split, seed=cfg.seed)
+    n_extra = sum(len(d) for d in extra_train)
+    if extra_train:
+        train = TransitionDataset.concat([train, *extra_train])
     val, test = _cap(val, cfg.max_eval), _cap(test, cfg.max_eval)
     for name, part in (("validation", val), ("test", test)):
         labels = part.deps[:, edge_mask(part.spec.n_factors)]
@@ -156,7 +164,12 @@ def run_detection(
         return DetectionResult(
             data.meta.get("env_id"),
             data.spec.names,
-            {"train": len(train), "val": len(val), "test": len(test)},
+            {
+                "train": len(train),
+                "val": len(val),
+                "test": len(test),
+                **({"extra train": n_extra} if n_extra else {}),
+            },
             cfg,
             {k: results[k] for k in report if k in results},
             trained,

@@ -110,6 +110,17 @@ def test_eval_detection_cli_writes_table_json_and_plot(tmp_path, capsys):
     )
     assert list(json.loads((again / "detection.json").read_text())["methods"]) == ["elden", "attn"]
 
+    # --extra-train: more transitions for training only; validation and test stay the dataset's own.
+    more = make_synthetic_dataset(300, seed=5)
+    more.save(tmp_path / "more.npz")
+    plus = tmp_path / "plus"
+    common = ["--methods", "elden", "--steps", "5", "--preset", "grid", "--ensemble", "2", "--no-progress"]
+    assert main(["eval-detection", "--data", str(out / "dataset.npz"), "--out", str(plus), *common,
+                 "--extra-train", str(tmp_path / "more.npz")]) == 0  # fmt: skip
+    base_n = json.loads((again / "detection.json").read_text())["transitions"]
+    plus_n = json.loads((plus / "detection.json").read_text())["transitions"]
+    assert plus_n == {**base_n, "train": base_n["train"] + 300, "extra train": 300}
+
 
 def test_eval_detection_rejects_bad_flags(tmp_path, capsys):
     assert main(["eval-detection", "--env", "synthetic", "--data", "x.npz"]) == 2
@@ -118,6 +129,18 @@ def test_eval_detection_rejects_bad_flags(tmp_path, capsys):
     assert "no dataset file" in capsys.readouterr().err
     assert main(["eval-detection", "--env", "synthetic", "--methods", "cdl"]) == 2
     assert "unknown methods ['cdl']; valid methods: elden, pcmi" in capsys.readouterr().err
+    out = tmp_path / "det"
+    args = ["eval-detection", "--env", "synthetic", "--out", str(out), "--transitions", "50"]
+    assert main([*args, "--extra-train", str(tmp_path / "missing.npz")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "missing.npz" in err and "no dataset file" in err
+    assert not out.exists()  # refused before anything was collected or written
+    other = make_synthetic_dataset(60, seed=1, action="continuous")
+    other.save(tmp_path / "other.npz")
+    args[-1] = "600"  # enough episodes to split
+    assert main([*args, "--extra-train", str(tmp_path / "other.npz"), "--steps", "2", "--no-progress"]) == 2
+    assert "another factor spec" in capsys.readouterr().err
+    assert (out / "dataset.npz").is_file()  # the collected dataset is kept
 
 
 def test_eval_detection_defaults_to_the_cpu_preset():

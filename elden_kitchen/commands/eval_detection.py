@@ -5,6 +5,9 @@ Collects a dataset with the scripted policy of `--env` (a registered id such as
 trains ELDEN, pCMI, Attn, Input Mask and Attn Mask with one seed, and writes to `--out`:
 `detection.json`, `detection.md` (the table, also printed), `roc.png`, `elden.pt`, and the
 collected `dataset.npz`. `--paper` restores the paper's 500K transitions and 500K batches.
+`--extra-train A.npz ...` adds those datasets' transitions to the training split (their labels are not
+read; validation and test stay the dataset's own): e.g. the counterfactual labeller's re-runs, which
+are interventional data (docs/results, session 13).
 
 The default dynamics model is `--preset kitchen-cpu` (`DynamicsConfig.kitchen_cpu`): Table 2's Kitchen
 column at width 32, the penalty on every 4th step, 20000 batches, which costs about what Table 2's
@@ -43,6 +46,13 @@ class Config:
         metadata={"help": "env id to collect from (e.g. elden_kitchen/Kitchen-v0, or 'synthetic')"},
     )
     data: str | None = field(default=None, metadata={"help": "a saved dataset (.npz) instead of --env"})
+    extra_train: tuple[str, ...] = field(
+        default=(),
+        metadata={
+            "help": "saved datasets of the same env whose transitions join the training split, labels "
+            "unread (e.g. the counterfactual re-runs: benchmarks/collect_counterfactual.py --reruns)"
+        },
+    )
     out: str = field(default="runs/detection", metadata={"help": "output folder"})
     methods: tuple[str, ...] = field(default=_METHODS, metadata={"help": "methods to evaluate"})
     steps: int | None = field(
@@ -158,6 +168,7 @@ def run(config: Config) -> int:
             w = config.width
             changes.update(encoder_mlp=(w, w), attn_dim=max(w // 4, 1), attn_out=w, post_attn_mlp=(w, w))
         dyn = preset.replace(**changes)
+        extra = [TransitionDataset.load(p) for p in config.extra_train]  # before a long collection
         if config.data is not None:
             data = TransitionDataset.load(config.data)
         else:
@@ -178,7 +189,7 @@ def run(config: Config) -> int:
             methods=tuple(config.methods), dynamics=dyn, seed=config.seed,
             elden_scores=tuple(config.elden_scores),
         )  # fmt: skip
-        result = run_detection(data, det, out_dir=out, progress=config.progress)
+        result = run_detection(data, det, out_dir=out, progress=config.progress, extra_train=extra)
     except AgentError as e:
         raise ConfigError(str(e)) from e
     print(format_table(result))
