@@ -215,6 +215,7 @@ def row_makers(group: str, steps: int) -> list[Callable[[], Row]]:
 
 
 def _run_row(r: Row) -> float:
+    """One timed call of the row under its own thread count and matmul precision [s]."""
     torch.set_num_threads(r.threads)
     torch.set_float32_matmul_precision(r.precision)
     t0 = time.perf_counter()
@@ -269,16 +270,10 @@ def time_both_memories(group: str, steps: int, repeats: int) -> tuple[list[Row],
 
 def time_in_turns(rows: list[Row], repeats: int) -> None:
     for r in rows:  # warm-up
-        torch.set_num_threads(r.threads)
-        torch.set_float32_matmul_precision(r.precision)
-        r.step()
+        _run_row(r)
     for _ in range(repeats):
         for r in rows:
-            torch.set_num_threads(r.threads)
-            torch.set_float32_matmul_precision(r.precision)
-            t0 = time.perf_counter()
-            r.step()
-            r.times.append(time.perf_counter() - t0)
+            r.times.append(_run_row(r))
     torch.set_num_threads(1)
     torch.set_float32_matmul_precision("highest")
 
@@ -336,7 +331,8 @@ def main(argv: list[str] | None = None) -> int:
         "--memory",
         choices=("both", "kept", "default"),
         default="both",
-        help="glibc malloc settings: both (two processes in turns), kept (agent.memory) or default",
+        help="glibc malloc settings: both (each row alone in a process per setting, in turns), kept "
+        "(agent.memory) or default (one process)",
     )
     a = p.parse_args(argv)
     torch.set_num_threads(1)
