@@ -34,7 +34,9 @@ def _reruns_path(out: Path) -> Path:
     return out.with_name(f"{out.stem}.reruns.npz")
 
 
-def merge(out: Path) -> TransitionDataset:
+def merge(out: Path, reruns_of: Path | None = None) -> TransitionDataset:
+    """Join the chunks beside `out` into `out`; for a re-runs file, `reruns_of` is the merged factual
+    dataset it belongs to (named in its metadata by file name: the two sit side by side)."""
     paths = sorted(
         glob.glob(str(out.with_name(f"{out.stem}.chunk*.npz"))),
         key=lambda p: int(re.findall(r"chunk(\d+)", p)[-1]),
@@ -44,6 +46,8 @@ def merge(out: Path) -> TransitionDataset:
     parts = [TransitionDataset.load(p) for p in paths]
     data = TransitionDataset.concat(parts)
     data.meta.update(chunks=len(parts), seeds=[d.meta.get("seed") for d in parts], episodes=data.n_episodes)
+    if reruns_of is not None:
+        data.meta["reruns_of"] = reruns_of.name  # not the first chunk's path
     data.save(out)
     print(f"merged {len(parts)} chunks, {len(data)} transitions, {data.n_episodes} episodes -> {out}")
     return data
@@ -79,7 +83,7 @@ def main() -> None:
             print(f"chunk {k}: {args.chunk} transitions in {time.time() - t0:.0f} s -> {path}", flush=True)
     merge(args.out)
     if args.reruns or glob.glob(str(_chunk_path(_reruns_path(args.out), 0))):
-        merge(_reruns_path(args.out))
+        merge(_reruns_path(args.out), reruns_of=args.out)
 
 
 if __name__ == "__main__":

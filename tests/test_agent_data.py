@@ -176,3 +176,34 @@ def test_atomic_writes_keep_the_old_file_when_a_write_fails(tmp_path):
     assert sorted(p.name for p in path.parent.iterdir()) == ["f.txt"]  # no temp file left behind
     atomic_write_text(path, "new")
     assert path.read_text() == "new"
+
+
+def test_collect_counterfactual_merge_orders_chunks_and_names_the_factual_file(data, tmp_path):
+    """benchmarks/collect_counterfactual.py's merge: chunks in numeric order (chunk10 after chunk2),
+    episodes renumbered, and a merged re-runs file names its factual file, not the first chunk."""
+    import importlib.util
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "collect_counterfactual.py"
+    spec = importlib.util.spec_from_file_location("collect_counterfactual", script)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+
+    out = tmp_path / "cf.npz"
+    ks = [0, 2, 10]
+    parts = [data.subset(np.flatnonzero(data.episode == e)) for e in np.unique(data.episode)[: len(ks)]]
+    for k, part in zip(ks, parts):
+        part.meta["seed"] = 100 + k
+        part.save(tmp_path / f"cf.chunk{k}.npz")
+        rerun = part.subset(np.arange(min(3, len(part))))
+        rerun.meta.update(seed=100 + k, labels="none", reruns_of=str(tmp_path / f"cf.chunk{k}.npz"))
+        rerun.save(tmp_path / f"cf.reruns.chunk{k}.npz")
+    merged = mod.merge(out)
+    assert len(merged) == sum(len(p) for p in parts)  # the re-runs' chunks are not factual chunks
+    assert np.array_equal(merged.obs, np.concatenate([p.obs for p in parts]))
+    assert merged.meta["seeds"] == [100, 102, 110] and merged.n_episodes == len(ks)
+    reruns = mod.merge(tmp_path / "cf.reruns.npz", reruns_of=out)
+    assert len(reruns) == sum(min(3, len(p)) for p in parts)
+    back = TransitionDataset.load(tmp_path / "cf.reruns.npz")
+    assert back.meta["reruns_of"] == "cf.npz" and back.meta["labels"] == "none"
