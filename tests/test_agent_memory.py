@@ -9,10 +9,11 @@ import pytest
 
 from elden_kitchen.agent import memory
 
-# Blocks alive at once, freed, 20 rounds; the median round's minor page faults. SMALL is the pattern of a dynamics update's activations (12
-# blocks of 1-3 MiB); glibc's adaptive thresholds sometimes spare it under the defaults, depending on
-# what the interpreter allocated before. BIG's blocks lie above glibc's adaptive ceiling (32 MiB), so
-# the defaults always give each its own mmap and fault every page in again.
+# Blocks alive at once, freed, 20 rounds; the median round's minor page faults. SMALL is the pattern
+# of a dynamics update's activations (12 blocks of 1-3 MiB); glibc's adaptive thresholds sometimes
+# spare it under the defaults, depending on what the interpreter allocated before. BIG's blocks lie
+# above glibc's adaptive ceiling (32 MiB), so the defaults always give each its own mmap and fault
+# every page in again.
 SMALL = [(1 + k % 3) * 2**18 for k in range(12)]  # float32 elements: 24 MiB, 6144 pages
 BIG = [40 * 2**18] * 3  # 120 MiB, 30720 pages
 PROBE = """
