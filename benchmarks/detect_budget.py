@@ -15,8 +15,9 @@ and after the last one `pairs.md` (per (child, parent) ROC AUC of each score) an
 validation split): detection on data the model was fit on beside the held-out test split, which tells
 a model that cannot generalize from its data (seen >> test) from a score that cannot express the
 labels even where the model fits (seen ~ test).
-`--load OUT/elden.pt` trains nothing: it scores that saved model with `--scores` on the same split and
-prints one row per score (e.g. `attn` on a model trained without it).
+`--load OUT/elden.pt` trains nothing: it scores that saved model with `--scores` on the same split,
+prints one row per score (e.g. `attn` on a model trained without it) and writes them to
+`--out`'s `scored.json`, with `pairs.md` and `test_scores.npy` as after training.
 `--extra-train A.npz ...` adds those datasets' transitions to the training split (the normalization
 is fit on all of it; their labels are never read): whether more, cheaply collected data (rule labels,
 no re-runs) lifts detection on the counterfactual test split.
@@ -36,7 +37,7 @@ from elden_kitchen.agent.baselines import Attn
 from elden_kitchen.agent.config import DynamicsConfig
 from elden_kitchen.agent.data import TransitionDataset
 from elden_kitchen.agent.detection import DetectionConfig
-from elden_kitchen.agent.errors import DatasetError
+from elden_kitchen.agent.errors import AgentConfigError, DatasetError
 from elden_kitchen.agent.method import Elden
 from elden_kitchen.agent.metrics import evaluate_detection, roc_auc
 from elden_kitchen.agent.model import EnsembleDynamics
@@ -56,8 +57,10 @@ def score_variant_on(
     test: TransitionDataset,
     seen: TransitionDataset | None = None,
 ):
-    """(metrics, test scores, metrics on `seen` or None) of one `--scores` variant of a trained ELDEN
-    model (`attn`: the Attn baseline read from the same model); thresholds from `val`."""
+    """(metrics, test scores, metrics on `seen` or None, pooled ROC AUC on `val`) of one `--scores`
+    variant of a trained ELDEN model (`attn`: the Attn baseline read from the same model); thresholds
+    from `val`. The validation ROC AUC is what a choice between runs (a penalty coefficient, a budget)
+    may read without looking at the test split."""
     if variant == "attn":
         method = Attn.sharing(elden)
     elif variant == LABEL_SIZED:  # the model asked the labels' own interventions, sized as they are
@@ -68,7 +71,8 @@ def score_variant_on(
     on_seen = None
     if seen is not None:
         on_seen = evaluate_detection(sv, val.deps, method.dataset_scores(seen), seen.deps, method.threshold)
-    return evaluate_detection(sv, val.deps, st, test.deps, method.threshold), st, on_seen
+    val_auc = evaluate_detection(sv, val.deps, sv, val.deps, method.threshold).roc_auc
+    return evaluate_detection(sv, val.deps, st, test.deps, method.threshold), st, on_seen, val_auc
 
 
 def _metric_fields(m) -> dict[str, float]:
@@ -77,18 +81,49 @@ def _metric_fields(m) -> dict[str, float]:
             "pair_roc_auc": m.pair_roc_auc}  # fmt: skip
 
 
+def write_pairs(out: Path, test: TransitionDataset, scores: dict[str, np.ndarray], header: str) -> list[str]:
+    """`pairs.md` (per (child, parent) test ROC AUC of each score, pairs whose test labels vary) and
+    `test_scores.npy` (the scores stacked in `scores`' order) under `out`; returns the table's lines."""
+    names = (*test.spec.names, "action")
+    n = test.spec.n_factors
+    lines = [
+        "| pair | positive rate | " + " | ".join(scores) + " |",
+        "|---|---|" + "---|" * len(scores),
+    ]
+    for j in range(n):
+        for i in range(n + 1):
+            y = test.deps[:, j, i].astype(bool)
+            if i == j or y.all() or not y.any():
+                continue
+            aucs = [roc_auc(s[:, j, i], y) for s in scores.values()]
+            lines.append(
+                f"| {names[j]} <- {names[i]} | {y.mean():.3f} | "
+                + " | ".join(f"{a:.2f}" for a in aucs)
+                + " |"
+            )
+    (out / "pairs.md").write_text(header + "\n\n" + "\n".join(lines) + "\n")
+    np.save(out / "test_scores.npy", np.stack(list(scores.values())))
+    return lines
+
+
 def score_saved(args: argparse.Namespace, data: TransitionDataset) -> None:
-    """Score a saved model (`--load`) with each `--scores` variant on `--data`'s validation/test split."""
+    """Score a saved model (`--load`) with each `--scores` variant on `--data`'s validation/test split;
+    the rows go to stdout and `OUT/scored.json`, the per-pair table to `OUT/pairs.md`."""
     model = EnsembleDynamics.load(args.load)
     det = DetectionConfig(methods=("elden",), dynamics=model.config, seed=args.seed)
     _, val, test = data.split(det.split, seed=det.seed)
     elden = Elden(data.spec_dict, model.config, seed=det.seed)
     elden.model = model
     elden.eval()
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows, test_scores = [], {}
     for variant in args.scores:
-        m, _, _ = score_variant_on(elden, variant, val, test)
-        row = {"model": str(args.load), "score": variant, **_metric_fields(m)}
-        print(json.dumps(row), flush=True)
+        m, test_scores[variant], _, val_auc = score_variant_on(elden, variant, val, test)
+        rows.append({"model": str(args.load), "score": variant, **_metric_fields(m), "val_roc_auc": val_auc})
+        print(json.dumps(rows[-1]), flush=True)
+        meta = {"data": args.data, "model": str(args.load), "seed": args.seed, "rows": rows}
+        (args.out / "scored.json").write_text(json.dumps(meta, indent=1))
+    write_pairs(args.out, test, test_scores, f"Per-pair test ROC AUC of the saved model {args.load}:")
 
 
 def main() -> None:
@@ -101,6 +136,12 @@ def main() -> None:
     ap.add_argument("--scores", nargs="+", default=["jacobian", "intervention"])
     ap.add_argument("--ensemble", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--lam",
+        type=float,
+        default=None,
+        help="the partial-derivative penalty's coefficient (default: the preset's)",
+    )
     ap.add_argument("--load", type=Path, default=None, help="score this saved elden.pt instead of training")
     ap.add_argument(
         "--seen", type=int, default=0, help="also score this many transitions of the training split"
@@ -121,9 +162,13 @@ def main() -> None:
     if args.load is not None:
         score_saved(args, data)
         return
-    dyn = getattr(DynamicsConfig, args.preset.replace("-", "_"))(
-        n_batches=args.steps, ensemble_size=args.ensemble
-    )
+    lam = {} if args.lam is None else {"lam": args.lam}
+    try:
+        dyn = getattr(DynamicsConfig, args.preset.replace("-", "_"))(
+            n_batches=args.steps, ensemble_size=args.ensemble, **lam
+        )
+    except AgentConfigError as err:
+        ap.error(str(err))
     det = DetectionConfig(methods=("elden",), dynamics=dyn, seed=args.seed)
     train, val, test = data.split(det.split, seed=det.seed)
     seen = None
@@ -145,8 +190,6 @@ def main() -> None:
     e, b = dyn.ensemble_size, dyn.batch_size
     args.out.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, float | int | str]] = []
-    names = (*data.spec.names, "action")
-    n = data.spec.n_factors
     t0, done = time.perf_counter(), 0
     for budget in sorted(set(args.eval_at)):
         elden.train()
@@ -159,9 +202,9 @@ def main() -> None:
         test_scores = {}
         for variant in args.scores:
             s0 = time.perf_counter()
-            m, test_scores[variant], on_seen = score_variant_on(elden, variant, val, test, seen)
+            m, test_scores[variant], on_seen, val_auc = score_variant_on(elden, variant, val, test, seen)
             rows.append(
-                {"batches": done, "score": variant, "split": "test", **_metric_fields(m),
+                {"batches": done, "score": variant, "split": "test", **_metric_fields(m), "val_roc_auc": val_auc,
                  "train_seconds": train_s, "score_seconds": time.perf_counter() - s0}
             )  # fmt: skip
             print(json.dumps(rows[-1]), flush=True)
@@ -185,39 +228,24 @@ def main() -> None:
             )
             + f", validation {len(val)}, test {len(test)} transitions "
             f"(split by episode, seed {args.seed}), labels {meta['labels']}; preset {args.preset}, E={e}, "
-            f"batch {b}, {args.steps} batches in all.\n",
-            "| batches | score | split | ROC AUC | F1 (val thr) | precision | recall | pair ROC AUC | train s |",
-            "|---|---|---|---|---|---|---|---|---|",
+            f"batch {b}, penalty lam {dyn.lam:g}, {args.steps} batches in all.\n",
+            "| batches | score | split | ROC AUC | F1 (val thr) | precision | recall | pair ROC AUC | val ROC AUC | train s |",
+            "|---|---|---|---|---|---|---|---|---|---|",
         ]
         md += [
             f"| {r['batches']} | {r['score']} | {r['split']} | {r['roc_auc']:.3f} | {r['f1']:.3f} | {r['precision']:.3f} | "
-            f"{r['recall']:.3f} | {r['pair_roc_auc']:.3f} | {float(r['train_seconds']):.0f} |"
+            f"{r['recall']:.3f} | {r['pair_roc_auc']:.3f} | {r['val_roc_auc']:.3f} | {float(r['train_seconds']):.0f} |"
             for r in rows
         ]
         (args.out / "budget.md").write_text("\n".join(md) + "\n")
     elden.model.save(args.out / "elden.pt")
-    lines = [
-        "| pair | positive rate | " + " | ".join(args.scores) + " |",
-        "|---|---|" + "---|" * len(args.scores),
-    ]
-    for j in range(n):
-        for i in range(n + 1):
-            y = test.deps[:, j, i].astype(bool)
-            if i == j or y.all() or not y.any():
-                continue
-            aucs = [roc_auc(test_scores[v][:, j, i], y) for v in args.scores]
-            lines.append(
-                f"| {names[j]} <- {names[i]} | {y.mean():.3f} | "
-                + " | ".join(f"{a:.2f}" for a in aucs)
-                + " |"
-            )
-    (args.out / "pairs.md").write_text(
-        f"Per-pair test ROC AUC after {done} batches (pairs whose test labels vary):\n\n"
-        + "\n".join(lines)
-        + "\n"
+    lines = write_pairs(
+        args.out,
+        test,
+        test_scores,
+        f"Per-pair test ROC AUC after {done} batches (pairs whose test labels vary):",
     )
     print("\n".join(lines))
-    np.save(args.out / "test_scores.npy", np.stack([test_scores[v] for v in args.scores]))
 
 
 if __name__ == "__main__":
