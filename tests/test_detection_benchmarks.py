@@ -1,4 +1,5 @@
-"""benchmarks/detect_budget.py: what a run and a `--load` of its model write, and its arguments."""
+"""benchmarks/detect_budget.py (what a run and a `--load` of its model write, its arguments) and
+benchmarks/rerun_fit.py (which re-runs it pairs with which factual transitions)."""
 
 from __future__ import annotations
 
@@ -10,18 +11,24 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from elden_kitchen.agent.data import TransitionDataset
+from elden_kitchen.agent.spec import SpecView
 from elden_kitchen.agent.synthetic import make_synthetic_dataset
 
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "detect_budget.py"
+ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture(scope="module")
-def bench():
-    spec = importlib.util.spec_from_file_location("detect_budget", SCRIPT)
+def load_script(name: str):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
     assert spec is not None and spec.loader is not None
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
+
+
+@pytest.fixture(scope="module")
+def bench():
+    return load_script("detect_budget")
 
 
 def run(bench, monkeypatch, *args: str) -> None:
@@ -65,3 +72,39 @@ def test_a_negative_penalty_is_one_usage_line(bench, data_path, tmp_path, monkey
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].endswith("lam must be finite and >= 0, got -1.0")
     assert not (tmp_path / "x").exists()
+
+
+def test_rerun_fit_pairs_a_rerun_with_the_factual_start_it_intervened_on():
+    fit = load_script("rerun_fit")
+    spec_dict = TransitionDataset.load(ROOT / "docs/results/kitchen_cf/reruns_1000.npz").spec_dict
+    spec = SpecView.from_dict(spec_dict)
+    melt, pot = fit.variable(spec, "butter", "melt"), spec.slices[spec.names.index("pot")]
+    assert (melt.start, melt.stop) == (15, 16) and (pot.start, pot.stop) == (21, 28)
+    assert fit.variable(spec, "pot", "pos") == slice(21, 24)
+    with pytest.raises(KeyError, match="no variable 'melt'"):
+        fit.variable(spec, "pot", "melt")
+
+    d = spec.flat_size
+    f_obs = np.zeros((2, d))
+    f_obs[1, 0] = 1.0
+    factual = TransitionDataset.from_arrays(
+        spec_dict, f_obs, np.array([3, 3]), f_obs, np.zeros((2, 7, 8), bool), np.array([0, 0])
+    )
+    r_obs = np.repeat(f_obs[:1], 5, axis=0)
+    r_obs[0, 21] += 0.01  # the pot shifted: a pair with factual 0
+    r_obs[1, 21] += 0.01
+    r_obs[1, 8] += 0.01  # ... and the butter too: not a re-run of the pot alone
+    r_obs[2, 24] += 0.1  # the pot's quaternion only: no position shift
+    r_obs[3, 22] += 0.04  # a pot shift, but another skill
+    r_obs[4, 23] += 0.04  # a pot shift in another episode
+    reruns = TransitionDataset.from_arrays(
+        spec_dict,
+        r_obs,
+        np.array([3, 3, 3, 4, 3]),
+        r_obs,
+        np.zeros((5, 7, 8), bool),
+        np.array([0, 0, 0, 0, 1]),
+    )
+    ir, jf = fit.paired_reruns(factual, reruns, pot, fit.variable(spec, "pot", "pos"), np.arange(2))
+    assert ir.tolist() == [0] and jf.tolist() == [0]
+    assert fit.along(np.array([[0.02, 0.0, 0.0]]), np.array([[0.01, 0.0, 0.0]])).tolist() == [2.0]

@@ -1,0 +1,127 @@
+"""How much of what the counterfactual re-runs show a saved dynamics model reproduces, by kind of intervention.
+
+A re-run (`collect_counterfactual.py --reruns`) starts from a visited state with one factor intervened.
+Each one whose start differs from a factual transition's start (same episode, same skill) only in one
+factor's position is paired with it. For each case below, the table gives the median over those pairs of
+the child's next-position change between re-run and factual, projected on the shift: 1 = the child
+moved with the shift, 0 = it did not. The "true" column reads the simulator's next states. The
+"model" column reads the ensemble-mean predictions from the two starts. A model that fit the
+re-runs it was trained on shows the same figures as the simulator.
+
+    .venv/bin/python benchmarks/rerun_fit.py --model runs/cf/reruns40k/elden.pt \\
+        --factual docs/results/kitchen_cf/reruns_1000.npz --reruns docs/results/kitchen_cf/reruns_1000.reruns.npz
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from elden_kitchen.agent.data import TransitionDataset
+from elden_kitchen.agent.model import EnsembleDynamics
+from elden_kitchen.agent.spec import SpecView
+
+
+def variable(spec: SpecView, factor: str, name: str) -> slice:
+    """The flat slice of one factor's variable."""
+    f = spec.names.index(factor)
+    start = spec.slices[f].start
+    for v in spec.factors[f].variables:
+        if v.name == name:
+            return slice(start, start + v.size)
+        start += v.size
+    raise KeyError(f"{factor} has no variable {name!r}")
+
+
+def paired_reruns(
+    factual: TransitionDataset, reruns: TransitionDataset, factor: slice, moved: slice, rows: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(re-run indices, factual indices): re-runs of the factual `rows` (same episode and action) whose
+    start differs from the factual start in `moved` (by more than 0.1 mm) and nowhere outside `factor`."""
+    outside = np.ones(factual.obs.shape[1], bool)
+    outside[factor] = False
+    ir: list[int] = []
+    jf: list[int] = []
+    for i in rows:
+        cand = np.flatnonzero((reruns.episode == factual.episode[i]) & (reruns.action == factual.action[i]))
+        d = np.abs(reruns.obs[cand] - factual.obs[i])
+        hit = cand[(d[:, outside].max(1, initial=0.0) < 1e-9) & (d[:, moved].max(1) > 1e-4)]
+        ir += hit.tolist()
+        jf += [int(i)] * len(hit)
+    return np.asarray(ir, int), np.asarray(jf, int)
+
+
+def along(change: np.ndarray, shift: np.ndarray) -> np.ndarray:
+    """Each row of `change` projected on its row of `shift`, in units of the shift."""
+    return (change * shift).sum(1) / (shift * shift).sum(1)
+
+
+Case = tuple[str, Callable[[np.ndarray], np.ndarray], str, str]
+
+
+def kitchen_cases(spec: SpecView) -> list[Case]:
+    melt = variable(spec, "butter", "melt")
+    bp, mp, pp = (variable(spec, f, "pos") for f in ("butter", "meatball", "pot"))
+
+    def in_pot(p: slice) -> Callable[[np.ndarray], np.ndarray]:
+        return lambda o: np.linalg.norm(o[:, p][:, :2] - o[:, pp][:, :2], axis=1) < 0.08
+
+    return [
+        ("melted butter (melt 1)", lambda o: o[:, melt][:, 0] >= 0.999, "pot", "butter"),
+        ("solid butter in the pot", lambda o: in_pot(bp)(o) & (o[:, melt][:, 0] < 0.999), "pot", "butter"),
+        ("meatball in the pot", in_pot(mp), "pot", "meatball"),
+        ("every state", lambda o: np.ones(len(o), bool), "pot", "pot"),
+        ("every state", lambda o: np.ones(len(o), bool), "meatball", "meatball"),
+        ("every state", lambda o: np.ones(len(o), bool), "eef", "eef"),
+    ]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--model", required=True, type=Path, help="a saved elden.pt (detect_budget.py)")
+    ap.add_argument("--factual", required=True, type=Path, help="the factual transitions of the re-runs")
+    ap.add_argument(
+        "--reruns", required=True, type=Path, help="their re-runs (collect_counterfactual.py --reruns)"
+    )
+    ap.add_argument("--out", type=Path, default=None, help="also write the table here")
+    a = ap.parse_args(argv)
+    torch.set_num_threads(1)
+    factual, reruns = TransitionDataset.load(a.factual), TransitionDataset.load(a.reruns)
+    model = EnsembleDynamics.load(a.model)
+    model.eval()
+    spec = SpecView.from_dict(factual.spec_dict)
+    lines = [
+        f"Re-runs {a.reruns} of {a.factual}; model {a.model}. Median next-position change of the child, "
+        "re-run against factual, along the parent's shift (1: moves with it):\n",
+        "| factual states | parent shifted | child | pairs | true | model |",
+        "|---|---|---|---|---|---|",
+    ]
+    for label, where, parent, child in kitchen_cases(spec):
+        ir, jf = paired_reruns(
+            factual, reruns, spec.slices[spec.names.index(parent)], variable(spec, parent, "pos"),
+            np.flatnonzero(where(factual.obs)),
+        )  # fmt: skip
+        if not len(ir):
+            lines.append(f"| {label} | {parent} | {child} | 0 | - | - |")
+            continue
+        pp, cp = variable(spec, parent, "pos"), variable(spec, child, "pos")
+        shift = reruns.obs[ir, pp] - factual.obs[jf, pp]
+        with torch.no_grad():
+            pred_r = model.predict(reruns.obs[ir], reruns.action[ir]).mean(0).numpy()
+            pred_f = model.predict(factual.obs[jf], factual.action[jf]).mean(0).numpy()
+        true = np.median(along(reruns.next_obs[ir, cp] - factual.next_obs[jf, cp], shift))
+        fit = np.median(along(pred_r[:, cp] - pred_f[:, cp], shift))
+        lines.append(f"| {label} | {parent} | {child} | {len(ir)} | {true:.3f} | {fit:.3f} |")
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if a.out is not None:
+        a.out.write_text(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
