@@ -160,6 +160,10 @@ def main() -> None:
     torch.set_num_threads(1)
     data = TransitionDataset.load(args.data)
     if args.load is not None:
+        if args.lam is not None:
+            ap.error(
+                "--lam sets the penalty of a training run; a --load model keeps the one it was trained with"
+            )
         score_saved(args, data)
         return
     lam = {} if args.lam is None else {"lam": args.lam}

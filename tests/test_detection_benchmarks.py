@@ -72,6 +72,10 @@ def test_a_negative_penalty_is_one_usage_line(bench, data_path, tmp_path, monkey
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].endswith("lam must be finite and >= 0, got -1.0")
     assert not (tmp_path / "x").exists()
+    with pytest.raises(SystemExit):
+        run(bench, monkeypatch, "--data", data_path, "--out", str(tmp_path / "x"), "--load", "m.pt",
+            "--lam", "0")  # fmt: skip
+    assert "a --load model keeps the one it was trained with" in capsys.readouterr().err
 
 
 def test_rerun_fit_pairs_a_rerun_with_the_factual_start_it_intervened_on():
