@@ -39,7 +39,7 @@ from elden_kitchen.agent.data import TransitionDataset
 from elden_kitchen.agent.detection import DetectionConfig
 from elden_kitchen.agent.errors import AgentConfigError, DatasetError
 from elden_kitchen.agent.method import Elden
-from elden_kitchen.agent.metrics import evaluate_detection, roc_auc
+from elden_kitchen.agent.metrics import edge_mask, evaluate_detection, roc_auc
 from elden_kitchen.agent.model import EnsembleDynamics
 from elden_kitchen.agent.training import EncodedData, Trainer
 from elden_kitchen.counterfactual import intervention_sizes
@@ -71,7 +71,8 @@ def score_variant_on(
     on_seen = None
     if seen is not None:
         on_seen = evaluate_detection(sv, val.deps, method.dataset_scores(seen), seen.deps, method.threshold)
-    val_auc = evaluate_detection(sv, val.deps, sv, val.deps, method.threshold).roc_auc
+    keep = edge_mask(val.spec.n_factors)  # the entries evaluate_detection pools: no self edges
+    val_auc = roc_auc(sv[:, keep], val.deps[:, keep].astype(bool))
     return evaluate_detection(sv, val.deps, st, test.deps, method.threshold), st, on_seen, val_auc
 
 

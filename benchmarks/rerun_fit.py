@@ -23,18 +23,7 @@ import torch
 
 from elden_kitchen.agent.data import TransitionDataset
 from elden_kitchen.agent.model import EnsembleDynamics
-from elden_kitchen.agent.spec import SpecView
-
-
-def variable(spec: SpecView, factor: str, name: str) -> slice:
-    """The flat slice of one factor's variable."""
-    f = spec.names.index(factor)
-    start = spec.slices[f].start
-    for v in spec.factors[f].variables:
-        if v.name == name:
-            return slice(start, start + v.size)
-        start += v.size
-    raise KeyError(f"{factor} has no variable {name!r}")
+from elden_kitchen.factors import FactorSpec
 
 
 def paired_reruns(
@@ -63,9 +52,9 @@ def along(change: np.ndarray, shift: np.ndarray) -> np.ndarray:
 Case = tuple[str, Callable[[np.ndarray], np.ndarray], str, str]
 
 
-def kitchen_cases(spec: SpecView) -> list[Case]:
-    melt = variable(spec, "butter", "melt")
-    bp, mp, pp = (variable(spec, f, "pos") for f in ("butter", "meatball", "pot"))
+def kitchen_cases(spec: FactorSpec) -> list[Case]:
+    melt = spec.slice_of("butter", "melt")
+    bp, mp, pp = (spec.slice_of(f, "pos") for f in ("butter", "meatball", "pot"))
 
     def in_pot(p: slice) -> Callable[[np.ndarray], np.ndarray]:
         return lambda o: np.linalg.norm(o[:, p][:, :2] - o[:, pp][:, :2], axis=1) < 0.08
@@ -93,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     factual, reruns = TransitionDataset.load(a.factual), TransitionDataset.load(a.reruns)
     model = EnsembleDynamics.load(a.model)
     model.eval()
-    spec = SpecView.from_dict(factual.spec_dict)
+    spec = FactorSpec.from_dict(factual.spec_dict)
     lines = [
         f"Re-runs {a.reruns} of {a.factual}; model {a.model}. Median next-position change of the child, "
         "re-run against factual, along the parent's shift (1: moves with it):\n",
@@ -101,14 +90,11 @@ def main(argv: list[str] | None = None) -> int:
         "|---|---|---|---|---|---|",
     ]
     for label, where, parent, child in kitchen_cases(spec):
-        ir, jf = paired_reruns(
-            factual, reruns, spec.slices[spec.names.index(parent)], variable(spec, parent, "pos"),
-            np.flatnonzero(where(factual.obs)),
-        )  # fmt: skip
+        pp, cp = spec.slice_of(parent, "pos"), spec.slice_of(child, "pos")
+        ir, jf = paired_reruns(factual, reruns, spec.slice_of(parent), pp, np.flatnonzero(where(factual.obs)))
         if not len(ir):
             lines.append(f"| {label} | {parent} | {child} | 0 | - | - |")
             continue
-        pp, cp = variable(spec, parent, "pos"), variable(spec, child, "pos")
         shift = reruns.obs[ir, pp] - factual.obs[jf, pp]
         with torch.no_grad():
             pred_r = model.predict(reruns.obs[ir], reruns.action[ir]).mean(0).numpy()

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from elden_kitchen.agent.data import TransitionDataset
-from elden_kitchen.agent.spec import SpecView
 from elden_kitchen.agent.synthetic import make_synthetic_dataset
+from elden_kitchen.factors import FactorSpec
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -81,12 +81,12 @@ def test_a_negative_penalty_is_one_usage_line(bench, data_path, tmp_path, monkey
 def test_rerun_fit_pairs_a_rerun_with_the_factual_start_it_intervened_on():
     fit = load_script("rerun_fit")
     spec_dict = TransitionDataset.load(ROOT / "docs/results/kitchen_cf/reruns_1000.npz").spec_dict
-    spec = SpecView.from_dict(spec_dict)
-    melt, pot = fit.variable(spec, "butter", "melt"), spec.slices[spec.names.index("pot")]
+    spec = FactorSpec.from_dict(spec_dict)
+    melt, pot = spec.slice_of("butter", "melt"), spec.slice_of("pot")
     assert (melt.start, melt.stop) == (15, 16) and (pot.start, pot.stop) == (21, 28)
-    assert fit.variable(spec, "pot", "pos") == slice(21, 24)
-    with pytest.raises(KeyError, match="no variable 'melt'"):
-        fit.variable(spec, "pot", "melt")
+    assert spec.slice_of("pot", "pos") == slice(21, 24)
+    with pytest.raises(KeyError, match="unknown variable of factor 'pot' 'melt'"):
+        spec.slice_of("pot", "melt")
 
     d = spec.flat_size
     f_obs = np.zeros((2, d))
@@ -109,6 +109,6 @@ def test_rerun_fit_pairs_a_rerun_with_the_factual_start_it_intervened_on():
         np.zeros((5, 7, 8), bool),
         np.array([0, 0, 0, 0, 1]),
     )
-    ir, jf = fit.paired_reruns(factual, reruns, pot, fit.variable(spec, "pot", "pos"), np.arange(2))
+    ir, jf = fit.paired_reruns(factual, reruns, pot, spec.slice_of("pot", "pos"), np.arange(2))
     assert ir.tolist() == [0] and jf.tolist() == [0]
     assert fit.along(np.array([[0.02, 0.0, 0.0]]), np.array([[0.01, 0.0, 0.0]])).tolist() == [2.0]
