@@ -283,3 +283,25 @@ class TransitionDataset:
             )
         except DatasetError as e:
             raise DatasetError(f"{path}: {e}") from None
+
+
+def rerun_starts(factual: TransitionDataset, reruns: TransitionDataset, tol: float = 1e-9) -> np.ndarray:
+    """For each re-run, the index of its factual start in `factual`, or -1: a transition of the same
+    episode whose start differs from the re-run's in exactly one factor under the same action, or
+    in none under another action. Where several qualify (a factor intervened to the value of a
+    neighbouring step's), the one closest in the state is taken."""
+    slices = factual.spec.slices
+    out = np.full(len(reruns), -1, np.int64)
+    for ep in np.unique(reruns.episode):
+        fi, ri = np.flatnonzero(factual.episode == ep), np.flatnonzero(reruns.episode == ep)
+        if not len(fi):
+            continue
+        d = np.abs(reruns.obs[ri][:, None, :] - factual.obs[fi][None, :, :])  # (R, F, D)
+        changed = np.stack([d[..., s].max(-1) > tol for s in slices], -1).sum(-1)  # factors changed
+        same_action = reruns.action[ri][:, None] == factual.action[fi][None, :]
+        ok = ((changed == 1) & same_action) | ((changed == 0) & ~same_action)
+        dist = np.where(ok, d.sum(-1), np.inf)
+        best = dist.argmin(1)
+        found = np.isfinite(dist[np.arange(len(ri)), best])
+        out[ri[found]] = fi[best[found]]
+    return out

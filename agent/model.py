@@ -597,6 +597,16 @@ class EnsembleDynamics(nn.Module):
             loss = loss.index_add(-1, self._cat_factor, ce)
         return loss
 
+    def change_error(self, raw: Tensor, raw_ref: Tensor, targets: Targets, ref: Targets) -> Tensor:
+        """How far the predicted difference between two inputs' continuous outputs is from the true
+        one: 0.5 |(raw - raw_ref) - (targets - ref)|^2 over the standardized continuous slots, per
+        member, sample and factor (E, B, N), the same scale as `nll`'s continuous part. Categorical
+        outputs are not compared. For paired inputs (an intervened start and its factual one) it
+        fits the model's response to the intervention itself."""
+        diff = (raw - raw_ref).flatten(-2) - (targets.cont - ref.cont)
+        err = torch.where(self._cont_out_mask, diff, 0.0)
+        return 0.5 * (err**2).view(*raw.shape).sum(-1)
+
     @torch.no_grad()
     def predict(self, obs: Any, action: Any) -> Tensor:
         """Each member's predicted next state in raw units (E, B, D): the mean for continuous

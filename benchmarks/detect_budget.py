@@ -21,12 +21,19 @@ prints one row per score (e.g. `attn` on a model trained without it) and writes 
 `--extra-train A.npz ...` adds those datasets' transitions to the training split (the normalization
 is fit on all of it; their labels are never read): whether more, cheaply collected data (rule labels,
 no re-runs) lifts detection on the counterfactual test split.
+`--pair-weight W` (with `--extra-train FACTUAL RERUNS`, the re-runs last): every step also draws
+`--pairs-per-batch` re-runs per member with their factual starts (`agent.data.rerun_starts`) and adds W
+times the error of the model's predicted change between the two against the simulated one
+(`EnsembleDynamics.change_error`): the re-runs' interventions fitted as differences, not only as
+transitions. Not ELDEN's training (nor the paper's): a test of whether the model's response to an
+intervention is what the data lacks. The `budget.json` records it.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 from pathlib import Path
 
@@ -35,19 +42,65 @@ import torch
 
 from elden_kitchen.agent.baselines import Attn
 from elden_kitchen.agent.config import DynamicsConfig
-from elden_kitchen.agent.data import TransitionDataset
+from elden_kitchen.agent.data import TransitionDataset, rerun_starts
 from elden_kitchen.agent.detection import DetectionConfig
 from elden_kitchen.agent.errors import AgentConfigError, DatasetError
-from elden_kitchen.agent.method import Elden
+from elden_kitchen.agent.method import Elden, nll_total
 from elden_kitchen.agent.metrics import edge_mask, evaluate_detection, roc_auc
-from elden_kitchen.agent.model import EnsembleDynamics
-from elden_kitchen.agent.training import EncodedData, Trainer
+from elden_kitchen.agent.model import EnsembleDynamics, Targets
+from elden_kitchen.agent.training import EncodedData, StepContext, Trainer
 from elden_kitchen.counterfactual import intervention_sizes
 
 LABEL_SIZED = "intervention:labels"
 """The `intervention` score with the counterfactual labels' own intervention sizes per slot
 (`elden_kitchen.counterfactual.intervention_sizes`: 1 and 4 cm, 5 and 20 mm, 0.02 and 0.5 rad, ...)
 instead of 0.05 and 0.2 input stds on every continuous slot."""
+
+
+class PairedReruns:
+    """ELDEN's loss plus `weight` x the paired re-run error (`EnsembleDynamics.change_error`) of
+    `per_batch` (re-run, factual start) pairs per member, drawn from the step's own generator after
+    its batch. `rerun_rows` and `start_rows` index the encoded training set."""
+
+    def __init__(
+        self, elden: Elden, enc: EncodedData, rerun_rows: np.ndarray, start_rows: np.ndarray, weight: float,
+        per_batch: int,
+    ):  # fmt: skip
+        self.elden, self.model, self.enc = elden, elden.model, enc
+        self.rerun_rows, self.start_rows = torch.as_tensor(rerun_rows), torch.as_tensor(start_rows)
+        self.weight, self.per_batch = weight, per_batch
+
+    def parameters(self):
+        return self.elden.parameters()
+
+    def train(self) -> None:
+        self.elden.train()
+
+    def eval(self) -> None:
+        self.elden.eval()
+
+    def loss(
+        self, x: torch.Tensor, targets: Targets, ctx: StepContext
+    ) -> tuple[torch.Tensor, dict[str, float]]:
+        loss, stats = self.elden.loss(x, targets, ctx)
+        e, p = self.model.config.ensemble_size, self.per_batch
+        k = torch.as_tensor(ctx.rng.integers(0, len(self.rerun_rows), (e, p)))
+        xr, tr = self.enc.batch(self.rerun_rows[k])
+        xf, tf = self.enc.batch(self.start_rows[k])
+        raw = self.model(torch.cat([xr, xf], 1)).raw
+        paired = nll_total(self.model.change_error(raw[:, :p], raw[:, p:], tr, tf))
+        stats["paired"] = float(paired.detach()) / e
+        return loss + self.weight * paired, stats
+
+
+def pair_rows(extra: list[TransitionDataset], offset: int) -> tuple[np.ndarray, np.ndarray]:
+    """(re-run rows, factual start rows) in the training set `[split, *extra]`, whose split has
+    `offset` transitions: the last extra dataset's re-runs of the one before it."""
+    factual, reruns = extra[-2], extra[-1]
+    starts = rerun_starts(factual, reruns)
+    found = np.flatnonzero(starts >= 0)
+    base = offset + sum(len(d) for d in extra[:-2])
+    return base + len(factual) + found, base + starts[found]
 
 
 def score_variant_on(
@@ -143,6 +196,7 @@ def main() -> None:
         default=None,
         help="the partial-derivative penalty's coefficient (default: the preset's)",
     )
+    ap.add_argument("--lr", type=float, default=None, help="Adam's learning rate (default: the preset's)")
     ap.add_argument("--load", type=Path, default=None, help="score this saved elden.pt instead of training")
     ap.add_argument(
         "--seen", type=int, default=0, help="also score this many transitions of the training split"
@@ -155,22 +209,39 @@ def main() -> None:
         help="datasets of the same env whose transitions join the training split (their labels are "
         "not read): e.g. a fast rule-labelled collection beside a counterfactual one",
     )
+    ap.add_argument(
+        "--pair-weight",
+        type=float,
+        default=0.0,
+        help="weight of the paired re-run error (needs --extra-train FACTUAL RERUNS; 0: ELDEN's loss alone)",
+    )
+    ap.add_argument("--pairs-per-batch", type=int, default=8, help="paired re-runs per member and step")
     args = ap.parse_args()
+    if not (math.isfinite(args.pair_weight) and args.pair_weight >= 0):
+        ap.error(f"--pair-weight must be a finite number >= 0, got {args.pair_weight}")
+    if args.pairs_per_batch < 1:
+        ap.error(f"--pairs-per-batch must be >= 1, got {args.pairs_per_batch}")
+    if args.pair_weight and (args.load is not None or len(args.extra_train) < 2):
+        ap.error(
+            "--pair-weight trains with re-runs: give --extra-train FACTUAL RERUNS (the re-runs last), "
+            "and no --load"
+        )
     if args.seen < 0:
         ap.error(f"--seen must be >= 0, got {args.seen}")
     torch.set_num_threads(1)
     data = TransitionDataset.load(args.data)
     if args.load is not None:
-        if args.lam is not None:
-            ap.error(
-                "--lam sets the penalty of a training run; a --load model keeps the one it was trained with"
-            )
+        for name, what in (("lam", "the penalty"), ("lr", "the learning rate")):
+            if getattr(args, name) is not None:
+                ap.error(
+                    f"--{name} sets {what} of a training run; a --load model keeps the one it was trained with"
+                )
         score_saved(args, data)
         return
-    lam = {} if args.lam is None else {"lam": args.lam}
+    chosen = {k: getattr(args, k) for k in ("lam", "lr") if getattr(args, k) is not None}
     try:
         dyn = getattr(DynamicsConfig, args.preset.replace("-", "_"))(
-            n_batches=args.steps, ensemble_size=args.ensemble, **lam
+            n_batches=args.steps, ensemble_size=args.ensemble, **chosen
         )
     except AgentConfigError as err:
         ap.error(str(err))
@@ -191,7 +262,19 @@ def main() -> None:
     elden = Elden(data.spec_dict, dyn, seed=det.seed)
     elden.model.fit_normalization(train.obs, train.action, train.next_obs)
     enc = EncodedData.of(elden.model, train)
-    trainer = Trainer(elden, seed=det.seed, n_batches=args.steps)  # the batches of Trainer.fit
+    method: Elden | PairedReruns = elden
+    n_pairs = 0
+    if args.pair_weight:
+        rr, sr = pair_rows(extra, labelled_train)
+        n_pairs = len(rr)
+        if not n_pairs:
+            raise SystemExit(
+                f"--pair-weight: no transition of {args.extra_train[-1]} is a re-run of one of "
+                f"{args.extra_train[-2]} (same episode, one factor or the action changed); give the factual "
+                "data then its re-runs"
+            )
+        method = PairedReruns(elden, enc, rr, sr, args.pair_weight, args.pairs_per_batch)
+    trainer = Trainer(method, seed=det.seed, n_batches=args.steps)  # the batches of Trainer.fit
     e, b = dyn.ensemble_size, dyn.batch_size
     args.out.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, float | int | str]] = []
@@ -222,6 +305,7 @@ def main() -> None:
             "transitions": {"train": len(train), "labelled train": labelled_train, "val": len(val), "test": len(test)},
             "labels": data.meta.get("env_kwargs", {}), "preset": args.preset, "dynamics": dyn.to_dict(),
             "seed": args.seed, "rows": rows,
+            "paired_reruns": {"weight": args.pair_weight, "per_batch": args.pairs_per_batch, "pairs": n_pairs},
         }  # fmt: skip
         (args.out / "budget.json").write_text(json.dumps(meta, indent=1))
         md = [
@@ -233,7 +317,14 @@ def main() -> None:
             )
             + f", validation {len(val)}, test {len(test)} transitions "
             f"(split by episode, seed {args.seed}), labels {meta['labels']}; preset {args.preset}, E={e}, "
-            f"batch {b}, penalty lam {dyn.lam:g}, {args.steps} batches in all.\n",
+            f"batch {b}, lr {dyn.lr:g}, penalty lam {dyn.lam:g}, {args.steps} batches in all"
+            + (
+                f"; paired re-run error x {args.pair_weight:g} ({args.pairs_per_batch} of {n_pairs} pairs per "
+                "member and step)"
+                if args.pair_weight
+                else ""
+            )
+            + ".\n",
             "| batches | score | split | ROC AUC | F1 (val thr) | precision | recall | pair ROC AUC | val ROC AUC | train s |",
             "|---|---|---|---|---|---|---|---|---|---|",
         ]
