@@ -588,9 +588,7 @@ class EnsembleDynamics(nn.Module):
 
     def nll(self, raw: Tensor, targets: Targets) -> Tensor:
         """Negative log-likelihood per member, sample and factor (E, B, N), up to a constant."""
-        flat = raw.flatten(-2)
-        err = torch.where(self._cont_out_mask, flat - targets.cont, 0.0)
-        loss = 0.5 * (err**2).view(*raw.shape).sum(-1)
+        loss = self._half_square(raw.flatten(-2) - targets.cont, raw.shape)
         if len(self._out_cat_src):
             logp = torch.log_softmax(self._cat_logits(raw), dim=-1)
             ce = -(targets.cat * logp).sum(-1)  # (E, B, G)
@@ -603,9 +601,13 @@ class EnsembleDynamics(nn.Module):
         member, sample and factor (E, B, N), the same scale as `nll`'s continuous part. Categorical
         outputs are not compared. For paired inputs (an intervened start and its factual one) it
         fits the model's response to the intervention itself."""
-        diff = (raw - raw_ref).flatten(-2) - (targets.cont - ref.cont)
-        err = torch.where(self._cont_out_mask, diff, 0.0)
-        return 0.5 * (err**2).view(*raw.shape).sum(-1)
+        return self._half_square((raw - raw_ref).flatten(-2) - (targets.cont - ref.cont), raw.shape)
+
+    def _half_square(self, err: Tensor, shape: torch.Size) -> Tensor:
+        """0.5 err^2 over the continuous output slots of flat errors (..., N * Omax), summed per
+        factor: (E, B, N) for raw outputs of `shape` (E, B, N, Omax)."""
+        err = torch.where(self._cont_out_mask, err, 0.0)
+        return 0.5 * (err**2).view(*shape).sum(-1)
 
     @torch.no_grad()
     def predict(self, obs: Any, action: Any) -> Tensor:

@@ -36,15 +36,14 @@ from elden_kitchen.factors import FactorSpec
 HERE = Path(__file__).resolve().parent
 DATA = HERE.parent / "docs/results/kitchen_cf"
 sys.path.insert(0, str(HERE))
-from rerun_fit import along, paired_reruns  # noqa: E402
+from rerun_fit import along, melted, paired_reruns  # noqa: E402
 
 
 def melted_pairs(
     factual: TransitionDataset, reruns: TransitionDataset, spec: FactorSpec
 ) -> tuple[np.ndarray, np.ndarray]:
     """(re-run rows, factual rows) of the pot-shift re-runs of melted-butter states."""
-    melt = spec.slice_of("butter", "melt")
-    rows = np.flatnonzero(factual.obs[:, melt][:, 0] >= 0.999)
+    rows = np.flatnonzero(melted(spec)(factual.obs))
     return paired_reruns(factual, reruns, spec.slice_of("pot"), spec.slice_of("pot", "pos"), rows)
 
 
@@ -70,8 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     factual, reruns = TransitionDataset.load(a.factual), TransitionDataset.load(a.reruns)
     spec = FactorSpec.from_dict(factual.spec_dict)
     both = TransitionDataset.concat([factual, reruns])
-    melt = spec.slice_of("butter", "melt")
-    train = both.subset(np.flatnonzero(both.obs[:, melt][:, 0] >= 0.999))
+    train = both.subset(np.flatnonzero(melted(spec)(both.obs)))
     ir, jf = melted_pairs(factual, reruns, spec)
     bp, pp = spec.slice_of("butter", "pos"), spec.slice_of("pot", "pos")
     rng = np.random.default_rng(a.seed)

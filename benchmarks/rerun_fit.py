@@ -21,27 +21,33 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from elden_kitchen.agent.data import TransitionDataset
+from elden_kitchen.agent.data import TransitionDataset, rerun_starts
 from elden_kitchen.agent.model import EnsembleDynamics
 from elden_kitchen.factors import FactorSpec
 
 
 def paired_reruns(
-    factual: TransitionDataset, reruns: TransitionDataset, factor: slice, moved: slice, rows: np.ndarray
+    factual: TransitionDataset,
+    reruns: TransitionDataset,
+    factor: slice,
+    moved: slice,
+    rows: np.ndarray,
+    starts: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(re-run indices, factual indices): re-runs of the factual `rows` (same episode and action) whose
-    start differs from the factual start in `moved` (by more than 0.1 mm) and nowhere outside `factor`."""
+    """(re-run indices, factual indices), ordered by factual row: re-runs whose start
+    (`agent.data.rerun_starts`, or `starts` when already computed) is one of the factual `rows` and
+    differs from it in `moved` (by more than 0.1 mm) and nowhere outside `factor`."""
+    if starts is None:
+        starts = rerun_starts(factual, reruns)
+    ir = np.flatnonzero(np.isin(starts, rows))
+    jf = starts[ir]
     outside = np.ones(factual.obs.shape[1], bool)
     outside[factor] = False
-    ir: list[int] = []
-    jf: list[int] = []
-    for i in rows:
-        cand = np.flatnonzero((reruns.episode == factual.episode[i]) & (reruns.action == factual.action[i]))
-        d = np.abs(reruns.obs[cand] - factual.obs[i])
-        hit = cand[(d[:, outside].max(1, initial=0.0) < 1e-9) & (d[:, moved].max(1) > 1e-4)]
-        ir += hit.tolist()
-        jf += [int(i)] * len(hit)
-    return np.asarray(ir, int), np.asarray(jf, int)
+    d = np.abs(reruns.obs[ir] - factual.obs[jf])
+    keep = (d[:, outside].max(1, initial=0.0) < 1e-9) & (d[:, moved].max(1) > 1e-4)
+    ir, jf = ir[keep], jf[keep]
+    order = np.lexsort((ir, jf))
+    return ir[order], jf[order]
 
 
 def along(change: np.ndarray, shift: np.ndarray) -> np.ndarray:
@@ -52,16 +58,22 @@ def along(change: np.ndarray, shift: np.ndarray) -> np.ndarray:
 Case = tuple[str, Callable[[np.ndarray], np.ndarray], str, str]
 
 
-def kitchen_cases(spec: FactorSpec) -> list[Case]:
+def melted(spec: FactorSpec) -> Callable[[np.ndarray], np.ndarray]:
+    """Which flat states hold melted butter (melt 1: the puddle welded to its pot)."""
     melt = spec.slice_of("butter", "melt")
+    return lambda o: o[:, melt][:, 0] >= 0.999
+
+
+def kitchen_cases(spec: FactorSpec) -> list[Case]:
+    is_melted = melted(spec)
     bp, mp, pp = (spec.slice_of(f, "pos") for f in ("butter", "meatball", "pot"))
 
     def in_pot(p: slice) -> Callable[[np.ndarray], np.ndarray]:
         return lambda o: np.linalg.norm(o[:, p][:, :2] - o[:, pp][:, :2], axis=1) < 0.08
 
     return [
-        ("melted butter (melt 1)", lambda o: o[:, melt][:, 0] >= 0.999, "pot", "butter"),
-        ("solid butter in the pot", lambda o: in_pot(bp)(o) & (o[:, melt][:, 0] < 0.999), "pot", "butter"),
+        ("melted butter (melt 1)", is_melted, "pot", "butter"),
+        ("solid butter in the pot", lambda o: in_pot(bp)(o) & ~is_melted(o), "pot", "butter"),
         ("meatball in the pot", in_pot(mp), "pot", "meatball"),
         ("every state", lambda o: np.ones(len(o), bool), "pot", "pot"),
         ("every state", lambda o: np.ones(len(o), bool), "meatball", "meatball"),
@@ -89,9 +101,11 @@ def main(argv: list[str] | None = None) -> int:
         "| factual states | parent shifted | child | pairs | true | model |",
         "|---|---|---|---|---|---|",
     ]
+    starts = rerun_starts(factual, reruns)
     for label, where, parent, child in kitchen_cases(spec):
         pp, cp = spec.slice_of(parent, "pos"), spec.slice_of(child, "pos")
-        ir, jf = paired_reruns(factual, reruns, spec.slice_of(parent), pp, np.flatnonzero(where(factual.obs)))
+        rows = np.flatnonzero(where(factual.obs))
+        ir, jf = paired_reruns(factual, reruns, spec.slice_of(parent), pp, rows, starts)
         if not len(ir):
             lines.append(f"| {label} | {parent} | {child} | 0 | - | - |")
             continue
