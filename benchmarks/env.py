@@ -81,9 +81,10 @@ class Probe:
 
         self.ctl.step_fn = probed
 
-    def replay(self) -> tuple[float, int]:
-        """(physics-only seconds, physics steps) of the recorded control steps."""
-        m = self.sim.model
+    def replay(self, model: mujoco.MjModel | None = None) -> tuple[float, int]:
+        """(physics-only seconds, physics steps) of the recorded control steps, on the env's model or
+        on `model` (a copy with other options: `benchmarks/physics_floor.py`)."""
+        m = self.sim.model if model is None else model
         scratch = mujoco.MjData(m)
         total, steps = 0.0, 0
         for state, start, target, n in self.records:

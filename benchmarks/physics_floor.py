@@ -1,0 +1,341 @@
+"""What the kitchen's physics alone allows: the skill steps/s a physics step's cost and a skill's
+simulated time leave, before any of the env's own overhead (issue 13 items 1-2).
+
+A skill step costs (physics steps per skill) x (time per physics step) of `mj_step` alone; one
+process can never step skills faster than the inverse of that product, whatever the env does
+around it. This measures both factors and the levers on each, in one run:
+
+- Per physics step: the scripted mix (scripted policy + 20 % random skills, as in
+  `benchmarks/env.py`) is run once with `env.Probe` recording every control step; those steps are
+  replayed with bare `mj_step` under MuJoCo's options that leave the kitchen's physics as it is up
+  to the solver's tolerance (solver Newton / CG / PGS, dense or sparse Jacobians, constraint islands
+  on or off), in `--turns` rounds, median per option. A replay restores each control step's
+  recorded start, so an option's drift is bounded to one control step. One row is not a kitchen we
+  ship and is marked so: `multiccd` off (the pot sinks 4 mm into the burner and rocks,
+  assets/kitchen/README.md) - an upper bound on what the flat contacts' extra points cost.
+- The env's own physics: the same skills once more with the env's `mj_step` / `mj_step1` /
+  `mj_step2` calls timed where `KitchenSim` makes them. env / physics-only (`benchmarks/env.py`'s
+  ratio) splits into (the same physics inside the env / its replay) x (env.step / its physics): the
+  first is what the env's other work does to the physics' own speed (caches, between control
+  steps), the second what that work costs itself.
+- Per skill: physics steps per skill of the same mix, and whether the scripted policy still solves
+  its episodes, under faster arm settings (`SkillParams`: the Panda's rated Cartesian speed for the
+  empty hand, then 1.5x faster carries, lowering, grasp approach and presses); the kitchen's own
+  settings first.
+- The cap: 1 / (physics steps per skill x the default option's us per step), in skill steps/s,
+  for every arm setting, beside issue 13's 150. The env's own overhead comes on top (its env /
+  physics ratio is `benchmarks/env.py`'s).
+
+Times are this thread's CPU time. Run: `python benchmarks/physics_floor.py [--skills 300]
+[--episodes 8] [--turns 3] [--seed 0]`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import logging
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+from elden_kitchen.kitchen_skills import KitchenSkillParams, KitchenSkills
+from elden_kitchen.skills.ik import IKParams
+from elden_kitchen.skills.params import SkillParams
+
+sys.path.insert(0, str(Path(__file__).parent))
+from env import KITCHEN, Probe
+
+clock = time.thread_time
+TARGET = 150.0  # issue 13 item 1: skill steps/s in one process
+
+# (name, whether it is the kitchen's physics, how to set it on a copy of the model)
+_D = mujoco.mjtDisableBit
+OPTIONS: tuple[tuple[str, bool, Any], ...] = (
+    ("Newton, Jacobian auto (dense here): the kitchen's", True, lambda m: None),
+    ("CG solver", True, lambda m: setattr(m.opt, "solver", mujoco.mjtSolver.mjSOL_CG)),
+    ("PGS solver", True, lambda m: setattr(m.opt, "solver", mujoco.mjtSolver.mjSOL_PGS)),
+    ("sparse Jacobians", True, lambda m: setattr(m.opt, "jacobian", mujoco.mjtJacobian.mjJAC_SPARSE)),
+    ("constraint islands off", True, lambda m: setattr(m.opt, "disableflags", m.opt.disableflags | int(_D.mjDSBL_ISLAND))),
+    ("multiccd off (NOT the kitchen: the pot sinks into the burner)", False,
+     lambda m: setattr(m.opt, "disableflags", m.opt.disableflags | int(_D.mjDSBL_MULTICCD))),
+)  # fmt: skip
+
+# (name, SkillParams fields, IK collision detection distance [m]: it must exceed a control step's motion)
+ARM: tuple[tuple[str, dict[str, float], float | None], ...] = (
+    ("the kitchen's arm (SkillParams defaults)", {}, None),
+    ("empty hand at the Panda's rated speed: 1.5 m/s, 10 m/s^2", {"move_speed": 1.5, "move_accel": 10.0}, 0.15),
+    ("+ carrying 1.5x faster: 0.9 m/s, 2.5 m/s^2",
+     {"move_speed": 1.5, "move_accel": 10.0, "carry_speed": 0.9, "carry_accel": 2.5}, 0.15),
+    ("+ lowering, grasp approach and press 1.5x faster",
+     {"move_speed": 1.5, "move_accel": 10.0, "carry_speed": 0.9, "carry_accel": 2.5,
+      "lower_speed": 0.75, "slow_speed": 0.3, "press_speed": 0.15}, 0.15),
+)  # fmt: skip
+
+
+def make_env(fields: dict[str, float], detection: float | None) -> gym.Env:
+    """Kitchen-v0 whose skills run with `SkillParams(**fields)` (the kitchen's defaults when empty)."""
+    env = gym.make(KITCHEN)
+    if fields:
+        ik = IKParams() if detection is None else IKParams(collision_detection_distance=detection)
+        base = env.unwrapped
+        base.skills = KitchenSkills(base.sim, KitchenSkillParams(skills=SkillParams(ik=ik, **fields)))
+    return env
+
+
+def mix(env: gym.Env, n: int, seed: int) -> tuple[float, int]:
+    """(env.step CPU seconds, physics steps) of `n` skills of the scripted + 20 % random mix."""
+    base = env.unwrapped
+    ctl = base.skills.controller
+    policy = base.make_scripted_policy()
+    rng = np.random.default_rng(seed)
+    obs, _ = env.reset(seed=seed)
+    policy.reset()
+    busy, steps = 0.0, 0
+    for _ in range(n):
+        a = policy(obs) if rng.random() > 0.2 else int(rng.integers(base.n_actions))
+        t = clock()
+        obs, _, term, trunc, _ = env.step(a)
+        busy += clock() - t
+        steps += ctl.physics_steps  # the controller counts each skill's physics steps from zero
+        if term or trunc:
+            obs, _ = env.reset()
+            policy.reset()
+    return busy, steps
+
+
+class _Timed:
+    """Within the block, each of `PARTS` adds its CPU time to `seconds[key]` and its calls to
+    `calls[key]` while an `env.step` runs (resets are not counted): MuJoCo's step functions
+    (KitchenSim._run looks them up on every call, so the env's own physics is what is timed) and the
+    env's other stages. Make the env inside the block: the tracker's bound `observe` is taken then.
+    `overhead` is one timed call's own cost [s], measured on a no-op when the block opens."""
+
+    ROOT = "env.step"
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = dict.fromkeys((key for _, _, key in PARTS), 0.0)
+        self.calls: dict[str, int] = dict.fromkeys(self.seconds, 0)
+        self.overhead = 0.0
+        self._active = 0
+        self._orig: list[tuple[Any, str, Any]] = []
+
+    def _wrap(self, f: Any, key: str) -> Any:
+        seconds, calls, root = self.seconds, self.calls, key == self.ROOT
+
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            if not (self._active or root):
+                return f(*args, **kwargs)
+            self._active += 1
+            t = clock()
+            try:
+                return f(*args, **kwargs)
+            finally:
+                seconds[key] += clock() - t
+                calls[key] += 1
+                self._active -= 1
+
+        return timed
+
+    def _calibrate(self, n: int = 20_000) -> float:
+        def noop() -> None:
+            return None
+
+        probe = _Timed.__new__(_Timed)
+        probe.seconds, probe.calls, probe._active = {"x": 0.0}, {"x": 0}, 1
+        wrapped = _Timed._wrap(probe, noop, "x")
+        t = clock()
+        for _ in range(n):
+            noop()
+        bare = clock() - t
+        t = clock()
+        for _ in range(n):
+            wrapped()
+        return max(0.0, (clock() - t - bare) / n)
+
+    def __enter__(self) -> _Timed:
+        self.overhead = self._calibrate()
+        for owner, name, key in PARTS:
+            f = getattr(owner, name)
+            self._orig.append((owner, name, f))
+            setattr(owner, name, self._wrap(f, key))
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for owner, name, f in reversed(self._orig):
+            setattr(owner, name, f)
+        self._orig.clear()
+
+
+def _parts() -> tuple[tuple[Any, str, str], ...]:
+    from elden_kitchen.dependencies import DependencyTracker
+    from elden_kitchen.envs.kitchen import KitchenEnv
+    from elden_kitchen.sim import KitchenSim
+    from elden_kitchen.skills.ik import ArmIK
+
+    physics = tuple((mujoco, name, "physics") for name in ("mj_step", "mj_step1", "mj_step2"))
+    return (
+        *physics,
+        (KitchenEnv, "step", "env.step"),
+        (KitchenSkills, "perform", "skills"),
+        (KitchenSim, "step", "sim.step"),
+        (ArmIK, "_solve_step", "IK"),
+        (DependencyTracker, "observe", "dependency tracker"),
+        (KitchenSim, "_advance", "facts + cooking"),
+    )
+
+
+PARTS = _parts()
+
+
+# Each timed stage's caller among the timed stages: a child's timing cost falls in its parent's time.
+PARENT = {
+    "physics": "sim.step", "dependency tracker": "sim.step", "facts + cooking": "sim.step",
+    "IK": "skills", "sim.step": "skills", "skills": "env.step",
+}  # fmt: skip
+
+
+def split(seconds: dict[str, float], calls: dict[str, int], overhead: float) -> dict[str, float]:
+    """The timed stages without what they contain (env.step > skills > sim.step > physics, tracker,
+    facts; skills > IK), each less the timing cost of the timed calls it makes (`overhead` per call):
+    the CPU seconds each part spends itself."""
+    own = dict(seconds)
+    for child, parent in PARENT.items():
+        own[parent] -= seconds[child] + overhead * calls[child]
+    return {
+        "physics (mj_step)": own["physics"],
+        "IK (one QP per control step)": own["IK"],
+        "the simulation's own loop (ramp, ctrl, warnings, predicates)": own["sim.step"],
+        "the skills' own Python (paths, contacts, checks)": own["skills"],
+        "dependency tracker (the rule labels)": own["dependency tracker"],
+        "facts + cooking": own["facts + cooking"],
+        "the env around the skill (observation, reward, info)": own["env.step"],
+    }
+
+
+def scripted(env: gym.Env, episodes: int, seed: int) -> tuple[int, list[int]]:
+    """(episodes the scripted policy solved, skills each took) on seeds seed, seed + 1, ..."""
+    base = env.unwrapped
+    solved, lengths = 0, []
+    for s in range(seed, seed + episodes):
+        obs, _ = env.reset(seed=s)
+        policy = base.make_scripted_policy()
+        policy.reset()
+        term = trunc = False
+        k = 0
+        while not (term or trunc):  # the env's time limit ends every episode
+            obs, reward, term, trunc, _ = env.step(policy(obs))
+            k += 1
+        solved += bool(term and reward > 0)
+        lengths.append(k)
+    return solved, lengths
+
+
+def run(skills: int, episodes: int, turns: int, seed: int) -> dict[str, Any]:
+    env = gym.make(KITCHEN)
+    probe = Probe(env)
+    busy, steps = mix(env, skills, seed)
+    model = env.unwrapped.sim.model
+    env.close()
+    with _Timed() as timed:  # the same skills again, the env's own stages timed
+        env = gym.make(KITCHEN)
+        timed_busy, timed_steps = mix(env, skills, seed)
+        env.close()
+    assert timed_steps == steps, "the timed run must repeat the probed one"
+    logging.getLogger("absl").setLevel(logging.ERROR)  # PGS diverges on some steps: the time is still its
+    times: dict[str, list[float]] = {name: [] for name, _, _ in OPTIONS}
+    for _ in range(turns):
+        for name, _, apply in OPTIONS:
+            m = copy.deepcopy(model)
+            apply(m)
+            seconds, replayed = probe.replay(m)
+            times[name].append(1e6 * seconds / replayed)
+    options = [
+        {"option": name, "kitchen_physics": same, "us_per_step": float(np.median(times[name])),
+         "turns": times[name]}
+        for name, same, _ in OPTIONS
+    ]  # fmt: skip
+    us = options[0]["us_per_step"]
+    arms = []
+    for name, fields, detection in ARM:
+        arm_env = make_env(fields, detection)
+        _, arm_steps = mix(arm_env, skills, seed)
+        solved, lengths = scripted(arm_env, episodes, seed)
+        arm_env.close()
+        per_skill = arm_steps / skills
+        arms.append({
+            "arm": name, "fields": fields, "physics_steps_per_skill": per_skill,
+            "simulated_s_per_skill": per_skill * float(model.opt.timestep),
+            "scripted_solved": solved, "episodes": episodes, "scripted_median_skills": float(np.median(lengths)),
+            "cap_skill_steps_per_s": 1e6 / (per_skill * us),
+        })  # fmt: skip
+    return {
+        "skills": skills, "seed": seed, "turns": turns,
+        "env_skill_steps_per_s": skills / busy, "physics_steps": steps,
+        "env_over_physics": busy / (steps * us * 1e-6), "options": options, "arms": arms,
+        "in_env_physics_s": timed.seconds["physics"], "in_env_busy_s": timed_busy, "replay_s": steps * us * 1e-6,
+        "in_env_parts_s": split(timed.seconds, timed.calls, timed.overhead),
+        "timing_overhead_us_per_call": 1e6 * timed.overhead, "timed_calls": timed.calls,
+    }  # fmt: skip
+
+
+def report(r: dict[str, Any]) -> str:
+    us = r["options"][0]["us_per_step"]
+    phys = r["in_env_physics_s"]
+    rest = sum(r["in_env_parts_s"].values()) - phys
+    lines = [
+        f"Kitchen-v0, scripted + 20 % random, {r['skills']} skills (seed {r['seed']}): {r['env_skill_steps_per_s']:.1f} "
+        f"skill steps/s through env.step, {r['physics_steps'] / r['skills']:.1f} physics steps per skill; "
+        f"env / physics-only {r['env_over_physics']:.2f}x",
+        f"  the env's own stages, timed in a repeat of the same skills ({r['in_env_busy_s']:.2f} s in env.step against "
+        f"{r['skills'] / r['env_skill_steps_per_s']:.2f} s untimed; a timed call costs "
+        f"{r['timing_overhead_us_per_call']:.2f} us, taken out of its caller's line):",
+        f"    {'physics (mj_step)':62s} {phys:6.2f} s  {phys / r['replay_s']:.2f}x the same steps replayed "
+        f"({r['replay_s']:.2f} s)",
+        *(
+            f"    {part:62s} {sec:6.2f} s  {sec / phys:.2f}x the physics"
+            for part, sec in list(r["in_env_parts_s"].items())[1:]
+        ),
+        f"    {'everything but the physics':62s} {rest:6.2f} s  {rest / phys:.2f}x the physics",
+        f"per physics step, bare mj_step on the recorded steps (median of {r['turns']} turns):",
+    ]
+    for o in r["options"]:
+        lines.append(f"  {o['option']:64s} {o['us_per_step']:6.1f} us  ({o['us_per_step'] / us:.2f}x)")
+    lines.append(f"per skill, and the physics-only cap at {us:.1f} us per step (issue 13 asks {TARGET:.0f}):")
+    for a in r["arms"]:
+        lines.append(
+            f"  {a['arm']:64s} {a['physics_steps_per_skill']:6.1f} steps ({a['simulated_s_per_skill']:.2f} s), "
+            f"scripted {a['scripted_solved']}/{a['episodes']} solved in a median {a['scripted_median_skills']:.0f} "
+            f"skills -> cap {a['cap_skill_steps_per_s']:.0f} skill steps/s"
+        )
+    return "\n".join(lines)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--skills", type=int, default=300, help="skills of the mix per measurement")
+    p.add_argument("--episodes", type=int, default=8, help="scripted episodes per arm setting")
+    p.add_argument("--turns", type=int, default=3, help="rounds of the per-step options")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", type=Path, help="also write the figures here")
+    a = p.parse_args()
+    for flag in ("skills", "episodes", "turns"):
+        if getattr(a, flag) < 1:
+            p.error(f"--{flag} must be >= 1, got {getattr(a, flag)}")
+    r = run(a.skills, a.episodes, a.turns, a.seed)
+    print(report(r))
+    if a.json:
+        a.json.write_text(json.dumps(r, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
