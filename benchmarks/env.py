@@ -42,8 +42,10 @@ other processes then do not inflate them. Run:
 from __future__ import annotations
 
 import argparse
+import copy
 import os
 import time
+from collections.abc import Callable
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -60,8 +62,18 @@ _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 clock = time.thread_time
 
 
+# The model fields the kitchen writes while it runs: a layout's fixture positions (each reset) and the
+# melted butter's geom and weld (`physics.melt_into_puddle`). A replay restores each record's own, or
+# an episode's steps would run against the fixtures of the last one.
+MODEL_FIELDS = (
+    "body_pos", "body_quat", "geom_type", "geom_size", "geom_rbound", "geom_pos", "geom_quat",
+    "geom_sameframe", "geom_contype", "geom_conaffinity", "eq_data",
+)  # fmt: skip
+
+
 class Probe:
-    """Records each control step (state at its start, commands, physics steps) of an env's controller."""
+    """Records each control step (state at its start, commands, physics steps, and the model fields
+    the kitchen changes, `MODEL_FIELDS`) of an env's controller."""
 
     def __init__(self, env: gym.Env):
         base = env.unwrapped
@@ -69,6 +81,7 @@ class Probe:
         self.ctl = base.skills.controller
         self.bare = self.ctl.step_fn
         self.records: list[tuple[np.ndarray, np.ndarray, np.ndarray | None, int]] = []
+        self.fields: list[tuple[np.ndarray, ...]] = []  # per record; one tuple while nothing changes
         self.per_skill: dict[str, list[int]] = {}
         m, d = self.sim.model, self.sim.data
         size = mujoco.mj_stateSize(m, _STATE)
@@ -77,19 +90,43 @@ class Probe:
             state = np.empty(size)
             mujoco.mj_getState(m, d, state, _STATE)
             self.records.append((state, d.ctrl.copy(), None if ctrl is None else np.array(ctrl), n))
+            last = self.fields[-1] if self.fields else None
+            if last is None or not all(np.array_equal(getattr(m, f), v) for f, v in zip(MODEL_FIELDS, last)):
+                last = tuple(getattr(m, f).copy() for f in MODEL_FIELDS)
+            self.fields.append(last)
             self.bare(n, ctrl)
 
         self.ctl.step_fn = probed
 
-    def replay(self, model: mujoco.MjModel | None = None) -> tuple[float, int]:
-        """(physics-only seconds, physics steps) of the recorded control steps, on the env's model or
-        on `model` (a copy with other options: `benchmarks/physics_floor.py`)."""
-        m = self.sim.model if model is None else model
+    def _replayed(self, m: mujoco.MjModel, d: mujoco.MjData, restore: bool = True):
+        """Each record (state, start, target, n), with `d` set to its start on `m` (its model fields
+        restored first, unless not `restore`)."""
+        applied = None
+        for record, fields in zip(self.records, self.fields):
+            if restore and fields is not applied:
+                for name, value in zip(MODEL_FIELDS, fields):
+                    getattr(m, name)[...] = value
+                applied = fields
+            mujoco.mj_setState(m, d, record[0], _STATE)
+            mujoco.mj_forward(m, d)
+            yield record
+
+    def _model(self, model: mujoco.MjModel | None) -> mujoco.MjModel:
+        # A copy: the replay writes the recorded model fields, and the env's own model stays as it is.
+        return copy.deepcopy(self.sim.model) if model is None else model
+
+    def replay(
+        self, model: mujoco.MjModel | None = None, timer: Callable[[], float] = clock, restore: bool = True
+    ) -> tuple[float, int]:
+        """(physics-only seconds by `timer`, physics steps) of the recorded control steps, on a copy of
+        the env's model or on `model` (a copy with other options: `benchmarks/physics_floor.py`).
+        Without `restore`, every step runs on the model as the env left it (before session 17 this
+        replay did so: the earlier episodes' steps ran against the last one's layout)."""
+        m = self._model(model)
+        clock = timer
         scratch = mujoco.MjData(m)
         total, steps = 0.0, 0
-        for state, start, target, n in self.records:
-            mujoco.mj_setState(m, scratch, state, _STATE)
-            mujoco.mj_forward(m, scratch)
+        for _, start, target, n in self._replayed(m, scratch, restore):
             if target is None:
                 t = clock()
                 mujoco.mj_step(m, scratch, nstep=n)
@@ -104,11 +141,45 @@ class Probe:
             steps += n
         return total, steps
 
+    def check(self, model: mujoco.MjModel | None = None, restore: bool = True) -> tuple[int, int, float]:
+        """Whether the replay runs the steps the env ran: (control steps compared, of them not ending
+        exactly at the next record's start, the largest difference of a state entry). The commands
+        are left out of the comparison (the controller may rewrite them between two control steps);
+        a record followed by a reset (the next one's time is not later) is not compared; one in which
+        the butter melted ends elsewhere (the model changed in the middle of it)."""
+        m = self._model(model)
+        scratch = mujoco.MjData(m)
+        end = np.empty(mujoco.mj_stateSize(m, _STATE))
+        keep = np.ones(len(end), bool)  # the state vector's entries but the commands
+        at = 0
+        for bit in range(int(mujoco.mjtState.mjNSTATE)):
+            width = mujoco.mj_stateSize(m, mujoco.mjtState(1 << bit))
+            if int(_STATE) & (1 << bit):
+                if 1 << bit == int(mujoco.mjtState.mjSTATE_CTRL):
+                    keep[at : at + width] = False
+                at += width
+        compared = off = 0
+        worst = 0.0
+        records = self._replayed(m, scratch, restore)
+        for k, (state, start, target, n) in enumerate(records):
+            for i in range(1, n + 1):
+                if target is not None:
+                    scratch.ctrl[:] = target if i == n else (target - start) * (i / n) + start
+                mujoco.mj_step(m, scratch)
+            if k + 1 == len(self.records) or self.records[k + 1][0][0] <= state[0]:
+                continue
+            mujoco.mj_getState(m, scratch, end, _STATE)
+            diff = float(np.abs(end - self.records[k + 1][0])[keep].max())
+            compared += 1
+            off += diff > 0
+            worst = max(worst, diff)
+        return compared, off, worst
+
     def inside_step(self) -> dict:
         """What a physics step of the recorded control steps is made of, from one more replay one
         `mj_step` at a time: MuJoCo's own stage timers (summed), the solver's iterations, the contact
         and constraint counts, and the geom pairs in contact (object names, wall segments pooled)."""
-        m = self.sim.model
+        m = self._model(None)
         d = mujoco.MjData(m)
         niter, ncon, nefc = [], [], []
         pairs: dict[tuple[str, str], int] = {}
@@ -117,9 +188,7 @@ class Probe:
             full = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
             return full.rstrip("0123456789") if "wall" in full else full
 
-        for state, start, target, n in self.records:
-            mujoco.mj_setState(m, d, state, _STATE)
-            mujoco.mj_forward(m, d)
+        for _, start, target, n in self._replayed(m, d):
             for i in range(1, n + 1):
                 if target is not None:
                     d.ctrl[:] = target if i == n else (target - start) * (i / n) + start

@@ -6,28 +6,34 @@ process can never step skills faster than the inverse of that product, whatever 
 around it. This measures both factors and the levers on each, in one run:
 
 - Per physics step: the scripted mix (scripted policy + 20 % random skills, as in
-  `benchmarks/env.py`) is run once with `env.Probe` recording every control step; those steps are
-  replayed with bare `mj_step` under MuJoCo's options that leave the kitchen's physics as it is up
-  to the solver's tolerance (solver Newton / CG / PGS, dense or sparse Jacobians, constraint islands
-  on or off), in `--turns` rounds, median per option. A replay restores each control step's
-  recorded start, so an option's drift is bounded to one control step. One row is not a kitchen we
-  ship and is marked so: `multiccd` off (the pot sinks 4 mm into the burner and rocks,
-  assets/kitchen/README.md) - an upper bound on what the flat contacts' extra points cost.
-- The env's own physics: the same skills once more with the env's `mj_step` / `mj_step1` /
-  `mj_step2` calls timed where `KitchenSim` makes them. env / physics-only (`benchmarks/env.py`'s
-  ratio) splits into (the same physics inside the env / its replay) x (env.step / its physics): the
-  first is what the env's other work does to the physics' own speed (caches, between control
-  steps), the second what that work costs itself.
+  `benchmarks/env.py`) is run with `env.Probe` recording every control step (its start state, its
+  commands and the model fields the kitchen changes: the layout's fixtures, the melted butter);
+  those steps are replayed with bare `mj_step`, each with its own model fields, under MuJoCo's
+  options that leave the kitchen's physics as it is up to the solver's tolerance (solver Newton /
+  CG / PGS, dense or sparse Jacobians, constraint islands on or off), in `--turns` rounds, median
+  per option. A replay restores each control step's recorded start, so an option's drift is bounded
+  to one control step; that the kitchen's own options replay exactly the steps the env ran is
+  checked and printed (`Probe.check`). One row is not a kitchen we ship and is marked so:
+  `multiccd` off (the pot sinks 4 mm into the burner and rocks, assets/kitchen/README.md), an upper
+  bound on what the flat contacts' extra points cost.
+- The env's own stages: the same skills once more, with MuJoCo's step calls, IK, the dependency
+  tracker, facts and cooking, the simulation's loop and the skills timed where the env makes them
+  (only inside `env.step`), by the wall clock (`time.perf_counter`, ~0.2 us a call, where a
+  thread-time call is a system call of 1-2 us: run it on an idle machine). Each stage's line is its
+  own time, less the timing's own cost, measured on a no-op (the part inside a timed window off
+  that stage, the part outside off its caller). The physics line is set against the same steps
+  replayed by the same clock (median of `--turns`); the stages' sum against an untimed run of the
+  same skills shows what the timing itself still adds.
 - Per skill: physics steps per skill of the same mix, and whether the scripted policy still solves
-  its episodes, under faster arm settings (`SkillParams`: the Panda's rated Cartesian speed for the
-  empty hand, then 1.5x faster carries, lowering, grasp approach and presses); the kitchen's own
-  settings first.
-- The cap: 1 / (physics steps per skill x the default option's us per step), in skill steps/s,
-  for every arm setting, beside issue 13's 150. The env's own overhead comes on top (its env /
-  physics ratio is `benchmarks/env.py`'s).
+  its episodes, under faster arm settings (`SkillParams`: an empty hand at 1.5 m/s and 10 m/s^2,
+  below the Panda's rated 1.7 m/s and 13 m/s^2; then carrying at 1.5x the speed and 1.67x the
+  acceleration; then lowering, grasp approach and presses 1.5x faster); the kitchen's own settings
+  first.
+- The cap: 1 / (physics steps per skill x the kitchen's us per step), in skill steps/s, for every
+  arm setting, beside issue 13's 150. The env's own overhead comes on top.
 
-Times are this thread's CPU time. Run: `python benchmarks/physics_floor.py [--skills 300]
-[--episodes 8] [--turns 3] [--seed 0]`.
+Times are this thread's CPU time (`time.thread_time`) but for the stage timing. Run:
+`python benchmarks/physics_floor.py [--skills 300] [--episodes 8] [--turns 3] [--seed 0]`.
 """
 
 from __future__ import annotations
@@ -56,6 +62,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from env import KITCHEN, Probe
 
 clock = time.thread_time
+wall = time.perf_counter
 TARGET = 150.0  # issue 13 item 1: skill steps/s in one process
 
 # (name, whether it is the kitchen's physics, how to set it on a copy of the model)
@@ -73,8 +80,8 @@ OPTIONS: tuple[tuple[str, bool, Any], ...] = (
 # (name, SkillParams fields, IK collision detection distance [m]: it must exceed a control step's motion)
 ARM: tuple[tuple[str, dict[str, float], float | None], ...] = (
     ("the kitchen's arm (SkillParams defaults)", {}, None),
-    ("empty hand at the Panda's rated speed: 1.5 m/s, 10 m/s^2", {"move_speed": 1.5, "move_accel": 10.0}, 0.15),
-    ("+ carrying 1.5x faster: 0.9 m/s, 2.5 m/s^2",
+    ("empty hand at 1.5 m/s, 10 m/s^2 (a Panda's rating: 1.7, 13)", {"move_speed": 1.5, "move_accel": 10.0}, 0.15),
+    ("+ carrying at 0.9 m/s, 2.5 m/s^2 (1.5x, 1.67x)",
      {"move_speed": 1.5, "move_accel": 10.0, "carry_speed": 0.9, "carry_accel": 2.5}, 0.15),
     ("+ lowering, grasp approach and press 1.5x faster",
      {"move_speed": 1.5, "move_accel": 10.0, "carry_speed": 0.9, "carry_accel": 2.5,
@@ -92,40 +99,44 @@ def make_env(fields: dict[str, float], detection: float | None) -> gym.Env:
     return env
 
 
-def mix(env: gym.Env, n: int, seed: int) -> tuple[float, int]:
-    """(env.step CPU seconds, physics steps) of `n` skills of the scripted + 20 % random mix."""
+def mix(env: gym.Env, n: int, seed: int) -> tuple[float, float, int]:
+    """(env.step CPU seconds, its wall seconds, physics steps) of `n` skills of the scripted + 20 %
+    random mix."""
     base = env.unwrapped
     ctl = base.skills.controller
     policy = base.make_scripted_policy()
     rng = np.random.default_rng(seed)
     obs, _ = env.reset(seed=seed)
     policy.reset()
-    busy, steps = 0.0, 0
+    busy = busy_wall = 0.0
+    steps = 0
     for _ in range(n):
         a = policy(obs) if rng.random() > 0.2 else int(rng.integers(base.n_actions))
-        t = clock()
+        t, w = clock(), wall()
         obs, _, term, trunc, _ = env.step(a)
         busy += clock() - t
+        busy_wall += wall() - w
         steps += ctl.physics_steps  # the controller counts each skill's physics steps from zero
         if term or trunc:
             obs, _ = env.reset()
             policy.reset()
-    return busy, steps
+    return busy, busy_wall, steps
 
 
 class _Timed:
-    """Within the block, each of `PARTS` adds its CPU time to `seconds[key]` and its calls to
+    """Within the block, each of `PARTS` adds its wall time to `seconds[key]` and its calls to
     `calls[key]` while an `env.step` runs (resets are not counted): MuJoCo's step functions
     (KitchenSim._run looks them up on every call, so the env's own physics is what is timed) and the
     env's other stages. Make the env inside the block: the tracker's bound `observe` is taken then.
-    `overhead` is one timed call's own cost [s], measured on a no-op when the block opens."""
+    A timed call's own cost is measured on a no-op when the block opens: `inside` [s] falls in the
+    call's own window, `outside` [s] in its caller's."""
 
     ROOT = "env.step"
 
     def __init__(self) -> None:
         self.seconds: dict[str, float] = dict.fromkeys((key for _, _, key in PARTS), 0.0)
         self.calls: dict[str, int] = dict.fromkeys(self.seconds, 0)
-        self.overhead = 0.0
+        self.inside = self.outside = 0.0
         self._active = 0
         self._orig: list[tuple[Any, str, Any]] = []
 
@@ -136,38 +147,51 @@ class _Timed:
             if not (self._active or root):
                 return f(*args, **kwargs)
             self._active += 1
-            t = clock()
+            t = wall()
             try:
                 return f(*args, **kwargs)
             finally:
-                seconds[key] += clock() - t
+                seconds[key] += wall() - t
                 calls[key] += 1
                 self._active -= 1
 
         return timed
 
-    def _calibrate(self, n: int = 20_000) -> float:
+    @staticmethod
+    def calibrate(n: int = 50_000) -> tuple[float, float]:
+        """(inside, outside) [s]: what one timed call adds within its window and around it, from
+        `n` calls of a wrapped no-op against the bare one (medians of 5 rounds)."""
+
         def noop() -> None:
             return None
 
-        probe = _Timed.__new__(_Timed)
-        probe.seconds, probe.calls, probe._active = {"x": 0.0}, {"x": 0}, 1
-        wrapped = _Timed._wrap(probe, noop, "x")
-        t = clock()
-        for _ in range(n):
-            noop()
-        bare = clock() - t
-        t = clock()
-        for _ in range(n):
-            wrapped()
-        return max(0.0, (clock() - t - bare) / n)
+        ins, outs = [], []
+        for _ in range(5):
+            probe = _Timed.__new__(_Timed)
+            probe.seconds, probe.calls, probe._active = {"x": 0.0}, {"x": 0}, 1
+            wrapped = _Timed._wrap(probe, noop, "x")
+            t = wall()
+            for _ in range(n):
+                noop()
+            bare = wall() - t
+            t = wall()
+            for _ in range(n):
+                wrapped()
+            total = wall() - t
+            ins.append(max(0.0, (probe.seconds["x"] - bare) / n))
+            outs.append(max(0.0, (total - probe.seconds["x"]) / n))
+        return float(np.median(ins)), float(np.median(outs))
 
     def __enter__(self) -> _Timed:
-        self.overhead = self._calibrate()
-        for owner, name, key in PARTS:
-            f = getattr(owner, name)
-            self._orig.append((owner, name, f))
-            setattr(owner, name, self._wrap(f, key))
+        self.inside, self.outside = self.calibrate()
+        try:
+            for owner, name, key in PARTS:
+                f = getattr(owner, name)
+                self._orig.append((owner, name, f))
+                setattr(owner, name, self._wrap(f, key))
+        except BaseException:
+            self.__exit__()
+            raise
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -204,13 +228,16 @@ PARENT = {
 }  # fmt: skip
 
 
-def split(seconds: dict[str, float], calls: dict[str, int], overhead: float) -> dict[str, float]:
+def split(
+    seconds: dict[str, float], calls: dict[str, int], inside: float, outside: float
+) -> dict[str, float]:
     """The timed stages without what they contain (env.step > skills > sim.step > physics, tracker,
-    facts; skills > IK), each less the timing cost of the timed calls it makes (`overhead` per call):
-    the CPU seconds each part spends itself."""
-    own = dict(seconds)
+    facts; skills > IK): the seconds each part spends itself, each less the timing's cost (`inside`
+    per call of its own, `outside` per timed call it makes). A melt's own `mj_step1` inside
+    `_advance` (once an episode at most) counts as physics and stays in facts + cooking's time."""
+    own = {key: sec - inside * calls[key] for key, sec in seconds.items()}
     for child, parent in PARENT.items():
-        own[parent] -= seconds[child] + overhead * calls[child]
+        own[parent] -= seconds[child] + outside * calls[child]
     return {
         "physics (mj_step)": own["physics"],
         "IK (one QP per control step)": own["IK"],
@@ -241,24 +268,32 @@ def scripted(env: gym.Env, episodes: int, seed: int) -> tuple[int, list[int]]:
 
 
 def run(skills: int, episodes: int, turns: int, seed: int) -> dict[str, Any]:
+    env = gym.make(KITCHEN)  # untimed and unprobed, as benchmarks/env.py's figure
+    busy, busy_wall, steps = mix(env, skills, seed)
+    env.close()
     env = gym.make(KITCHEN)
     probe = Probe(env)
-    busy, steps = mix(env, skills, seed)
+    _, _, probed_steps = mix(env, skills, seed)
     model = env.unwrapped.sim.model
     env.close()
     with _Timed() as timed:  # the same skills again, the env's own stages timed
         env = gym.make(KITCHEN)
-        timed_busy, timed_steps = mix(env, skills, seed)
+        _, _, timed_steps = mix(env, skills, seed)
         env.close()
-    assert timed_steps == steps, "the timed run must repeat the probed one"
+    assert probed_steps == steps == timed_steps, "the probed and timed runs must repeat the first one"
+    compared, off, worst = probe.check()
+    replay_wall = float(np.median([probe.replay(timer=wall)[0] for _ in range(turns)]))
     logging.getLogger("absl").setLevel(logging.ERROR)  # PGS diverges on some steps: the time is still its
     times: dict[str, list[float]] = {name: [] for name, _, _ in OPTIONS}
+    unrestored: list[float] = []  # the replay as benchmarks/env.py ran it before session 17
     for _ in range(turns):
         for name, _, apply in OPTIONS:
             m = copy.deepcopy(model)
             apply(m)
             seconds, replayed = probe.replay(m)
             times[name].append(1e6 * seconds / replayed)
+        seconds, replayed = probe.replay(copy.deepcopy(model), restore=False)
+        unrestored.append(1e6 * seconds / replayed)
     options = [
         {"option": name, "kitchen_physics": same, "us_per_step": float(np.median(times[name])),
          "turns": times[name]}
@@ -268,7 +303,7 @@ def run(skills: int, episodes: int, turns: int, seed: int) -> dict[str, Any]:
     arms = []
     for name, fields, detection in ARM:
         arm_env = make_env(fields, detection)
-        _, arm_steps = mix(arm_env, skills, seed)
+        _, _, arm_steps = mix(arm_env, skills, seed)
         solved, lengths = scripted(arm_env, episodes, seed)
         arm_env.close()
         per_skill = arm_steps / skills
@@ -282,34 +317,48 @@ def run(skills: int, episodes: int, turns: int, seed: int) -> dict[str, Any]:
         "skills": skills, "seed": seed, "turns": turns,
         "env_skill_steps_per_s": skills / busy, "physics_steps": steps,
         "env_over_physics": busy / (steps * us * 1e-6), "options": options, "arms": arms,
-        "in_env_physics_s": timed.seconds["physics"], "in_env_busy_s": timed_busy, "replay_s": steps * us * 1e-6,
-        "in_env_parts_s": split(timed.seconds, timed.calls, timed.overhead),
-        "timing_overhead_us_per_call": 1e6 * timed.overhead, "timed_calls": timed.calls,
+        "unrestored_us_per_step": float(np.median(unrestored)),
+        "replay_check": {"compared": compared, "not_exact": off, "largest_difference": worst},
+        "in_env_parts_s": split(timed.seconds, timed.calls, timed.inside, timed.outside),
+        "in_env_timed_s": timed.seconds["env.step"], "untimed_wall_s": busy_wall, "replay_wall_s": replay_wall,
+        "timing_us_per_call": {"inside": 1e6 * timed.inside, "outside": 1e6 * timed.outside},
+        "timed_calls": timed.calls,
     }  # fmt: skip
 
 
 def report(r: dict[str, Any]) -> str:
     us = r["options"][0]["us_per_step"]
-    phys = r["in_env_physics_s"]
-    rest = sum(r["in_env_parts_s"].values()) - phys
+    parts = r["in_env_parts_s"]
+    phys = parts["physics (mj_step)"]
+    total = sum(parts.values())
+    rest = total - phys
+    chk, cost = r["replay_check"], r["timing_us_per_call"]
     lines = [
         f"Kitchen-v0, scripted + 20 % random, {r['skills']} skills (seed {r['seed']}): {r['env_skill_steps_per_s']:.1f} "
         f"skill steps/s through env.step, {r['physics_steps'] / r['skills']:.1f} physics steps per skill; "
         f"env / physics-only {r['env_over_physics']:.2f}x",
-        f"  the env's own stages, timed in a repeat of the same skills ({r['in_env_busy_s']:.2f} s in env.step against "
-        f"{r['skills'] / r['env_skill_steps_per_s']:.2f} s untimed; a timed call costs "
-        f"{r['timing_overhead_us_per_call']:.2f} us, taken out of its caller's line):",
-        f"    {'physics (mj_step)':62s} {phys:6.2f} s  {phys / r['replay_s']:.2f}x the same steps replayed "
-        f"({r['replay_s']:.2f} s)",
+        f"  the replay: {chk['compared']} control steps compared with the env's, {chk['not_exact']} not exact (the "
+        f"butter melted in them), largest state difference {chk['largest_difference']:.3g}",
+        f"  the env's own stages by the wall clock, in a repeat of the same skills (a timed call costs "
+        f"{cost['inside']:.2f} us in its window and {cost['outside']:.2f} us around it, both taken out):",
+        f"    {'physics (mj_step)':62s} {phys:6.2f} s  {phys / r['replay_wall_s']:.2f}x the same steps replayed "
+        f"({r['replay_wall_s']:.2f} s)",
         *(
             f"    {part:62s} {sec:6.2f} s  {sec / phys:.2f}x the physics"
-            for part, sec in list(r["in_env_parts_s"].items())[1:]
+            for part, sec in list(parts.items())[1:]
         ),
         f"    {'everything but the physics':62s} {rest:6.2f} s  {rest / phys:.2f}x the physics",
-        f"per physics step, bare mj_step on the recorded steps (median of {r['turns']} turns):",
+        f"    the stages' sum {total:.2f} s against {r['untimed_wall_s']:.2f} s of env.step untimed: the timing still "
+        f"adds {total - r['untimed_wall_s']:+.2f} s",
+        f"per physics step, bare mj_step on the recorded steps (thread time, median of {r['turns']} turns):",
     ]
     for o in r["options"]:
         lines.append(f"  {o['option']:64s} {o['us_per_step']:6.1f} us  ({o['us_per_step'] / us:.2f}x)")
+    old, label = (
+        r["unrestored_us_per_step"],
+        "(the same, on the last episode's model: the replay before s17)",
+    )
+    lines.append(f"  {label:64s} {old:6.1f} us  ({old / us:.2f}x)")
     lines.append(f"per skill, and the physics-only cap at {us:.1f} us per step (issue 13 asks {TARGET:.0f}):")
     for a in r["arms"]:
         lines.append(

@@ -50,8 +50,7 @@ def test_the_kitchens_row_is_the_probed_run(result):
 def test_the_envs_own_physics_is_timed_and_released(floor, result):
     import mujoco
 
-    assert 0 < result["in_env_physics_s"] < result["in_env_busy_s"]
-    assert result["replay_s"] > 0
+    assert result["replay_wall_s"] > 0
     assert type(mujoco.mj_step).__name__ != "function"  # a builtin before the block
     with floor._Timed() as timed:
         assert type(mujoco.mj_step).__name__ == "function"
@@ -64,19 +63,64 @@ def test_the_envs_own_physics_is_timed_and_released(floor, result):
     assert type(mujoco.mj_step).__name__ != "function"  # the original builtin is back
 
 
+def test_a_failure_inside_the_block_restores_everything(floor):
+    before = [getattr(owner, name) for owner, name, _ in floor.PARTS]
+    with pytest.raises(RuntimeError, match="boom"), floor._Timed():
+        raise RuntimeError("boom")
+    assert [getattr(owner, name) for owner, name, _ in floor.PARTS] == before
+
+
+def test_split_takes_each_stage_its_own_time_and_the_timings_cost(floor):
+    # Known seconds and calls, 0.01 s inside a timed window and 0.02 s around it per call.
+    seconds = {"physics": 10.0, "dependency tracker": 1.0, "facts + cooking": 1.0, "IK": 2.0,
+               "sim.step": 15.0, "skills": 20.0, "env.step": 21.0}  # fmt: skip
+    calls = {"physics": 100, "dependency tracker": 10, "facts + cooking": 10, "IK": 10,
+             "sim.step": 10, "skills": 2, "env.step": 2}  # fmt: skip
+    parts = floor.split(seconds, calls, 0.01, 0.02)
+    assert parts["physics (mj_step)"] == pytest.approx(10 - 1.0)
+    assert parts["IK (one QP per control step)"] == pytest.approx(2 - 0.1)
+    # sim.step's own: 15 - 0.1 - (10 + 2) - (1 + 0.2) - (1 + 0.2)
+    assert parts["the simulation's own loop (ramp, ctrl, warnings, predicates)"] == pytest.approx(0.5)
+    # skills' own: 20 - 0.02 - (15 + 0.2) - (2 + 0.2)
+    assert parts["the skills' own Python (paths, contacts, checks)"] == pytest.approx(2.58)
+    # env.step's own: 21 - 0.02 - (20 + 0.04)
+    assert parts["the env around the skill (observation, reward, info)"] == pytest.approx(0.94)
+    # The parts sum to the root's window less every timed call's cost beneath it.
+    cost = sum(0.01 * calls[k] for k in calls) + sum(0.02 * calls[k] for k in calls if k != "env.step")
+    assert sum(parts.values()) == pytest.approx(21 - cost)
+
+
+def test_the_replay_runs_the_steps_the_env_ran(floor):
+    # Two episodes on two layouts: each control step, replayed with its own model fields, ends
+    # exactly where the env's next one started; on the last episode's model alone it does not.
+    env = floor.gym.make(floor.KITCHEN)
+    probe = floor.Probe(env)
+    base = env.unwrapped
+    for seed in (0, 1):
+        obs, _ = env.reset(seed=seed)
+        policy = base.make_scripted_policy()
+        policy.reset()
+        for _ in range(8):  # through the pot's carry to the burner: contacts with a fixture
+            obs, *_ = env.step(policy(obs))
+    compared, off, worst = probe.check()
+    assert compared >= 20 and off == 0 and worst == 0.0
+    _, off_unrestored, worst_unrestored = probe.check(restore=False)
+    assert off_unrestored > 0 and worst_unrestored > 1e-3
+    env.close()
+
+
 def test_the_envs_time_splits_into_nested_parts(result):
     # Each part is a stage's own time (its nested stages subtracted): negative would mean a stage
     # is not where the split assumes it runs (e.g. the tracker outside sim.step).
     parts = result["in_env_parts_s"]
     assert all(sec >= 0 for sec in parts.values()), parts
-    assert parts["physics (mj_step)"] == result["in_env_physics_s"]
     assert parts["IK (one QP per control step)"] > 0 and parts["dependency tracker (the rule labels)"] > 0
-    # env.step inside the gym wrappers' step, less the timing's own cost of every call beneath it
-    assert sum(parts.values()) <= result["in_env_busy_s"]
-    assert 0 < result["timing_overhead_us_per_call"] < 20
+    cost = result["timing_us_per_call"]
+    assert 0 < cost["inside"] + cost["outside"] < 20
     calls = result["timed_calls"]
     assert calls["env.step"] == result["skills"] and calls["skills"] == result["skills"]
     assert calls["physics"] >= result["physics_steps"] / 20  # at least one call per control step
+    assert result["replay_check"]["compared"] > 0
 
 
 def test_faster_arms_take_less_simulated_time(result):
