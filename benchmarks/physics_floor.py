@@ -95,6 +95,9 @@ def make_env(fields: dict[str, float], detection: float | None) -> gym.Env:
     if fields:
         ik = IKParams() if detection is None else IKParams(collision_detection_distance=detection)
         base = env.unwrapped
+        # Nothing else holds the skills of a rule-labelled env (the scripted policy is made after this);
+        # a counterfactual labeller would keep the old ones.
+        assert base._labeller is None, "make_env swaps the skills of a rule-labelled env only"
         base.skills = KitchenSkills(base.sim, KitchenSkillParams(skills=SkillParams(ik=ik, **fields)))
     return env
 
