@@ -138,6 +138,10 @@ def test_caps_follow_from_the_measured_step(result):
         assert o["us_per_step"] > 0 and len(o["turns"]) == 1
     for a in result["arms"]:
         assert a["cap_skill_steps_per_s"] == pytest.approx(1e6 / (a["physics_steps_per_skill"] * us))
+    # The env runs the replayed physics and more (IK, skills, facts, ~0.6x the physics besides): it
+    # cannot step skills faster than its physics alone allows.
+    assert result["env_over_physics"] > 1
+    assert result["env_skill_steps_per_s"] < result["arms"][0]["cap_skill_steps_per_s"]
 
 
 def test_report_names_every_row(floor, result):
