@@ -71,6 +71,12 @@ MODEL_FIELDS = (
 )  # fmt: skip
 
 
+def ramp(start: np.ndarray, target: np.ndarray, n: int) -> list[np.ndarray]:
+    """`data.ctrl` before each of the `n` physics steps of `KitchenSim.step(n, ctrl=target)` from the
+    commands `start`: a linear ramp, exactly `target` at the last step."""
+    return [(target - start) * (i / n) + start for i in range(1, n)] + [target]
+
+
 class Probe:
     """Records each control step (state at its start, commands, physics steps, and the model fields
     the kitchen changes, `MODEL_FIELDS`) of an env's controller."""
@@ -132,7 +138,7 @@ class Probe:
                 mujoco.mj_step(m, scratch, nstep=n)
                 total += clock() - t
             else:  # KitchenSim.step's ramp, precomputed
-                rows = [(target - start) * (i / n) + start for i in range(1, n)] + [target]
+                rows = ramp(start, target, n)
                 t = clock()
                 for row in rows:
                     scratch.ctrl[:] = row
@@ -162,9 +168,9 @@ class Probe:
         worst = 0.0
         records = self._replayed(m, scratch, restore)
         for k, (state, start, target, n) in enumerate(records):
-            for i in range(1, n + 1):
-                if target is not None:
-                    scratch.ctrl[:] = target if i == n else (target - start) * (i / n) + start
+            for row in [None] * n if target is None else ramp(start, target, n):
+                if row is not None:
+                    scratch.ctrl[:] = row
                 mujoco.mj_step(m, scratch)
             if k + 1 == len(self.records) or self.records[k + 1][0][0] <= state[0]:
                 continue
@@ -189,9 +195,9 @@ class Probe:
             return full.rstrip("0123456789") if "wall" in full else full
 
         for _, start, target, n in self._replayed(m, d):
-            for i in range(1, n + 1):
-                if target is not None:
-                    d.ctrl[:] = target if i == n else (target - start) * (i / n) + start
+            for row in [None] * n if target is None else ramp(start, target, n):
+                if row is not None:
+                    d.ctrl[:] = row
                 mujoco.mj_step(m, d)
                 niter.append(int(d.solver_niter[0]))
                 ncon.append(d.ncon)
@@ -251,34 +257,53 @@ def print_inside_step(info: dict, skill_steps: dict[str, list[int]]) -> None:
     )
 
 
-def skills(
-    mode: str, n: int, seed: int, probe: bool = False, labels: str = "rules"
-) -> tuple[float, int, Probe | None]:
-    """(env.step seconds, skills, probe) of `n` Kitchen-v0 skills: "mix" (scripted + 20 % random) or
-    "random", on an env made with `labels`. With `probe`, `probe.per_skill` maps each skill's name to
-    the physics steps of each of its calls."""
-    env = gym.make(KITCHEN, labels=labels)
+def step_skills(
+    env: gym.Env, mode: str, n: int, seed: int, after: Callable[[int, int], None] | None = None
+) -> tuple[float, float, int]:
+    """(env.step CPU seconds, its wall seconds, physics steps) of `n` skills on Kitchen-v0 `env`:
+    "mix" (the scripted policy, 20 % of its choices replaced by uniformly random skills) or "random".
+    The first episode is reset with `seed`, the next ones as episodes end; `after(action, physics
+    steps)` runs after each skill."""
     base = env.unwrapped
+    ctl = base.skills.controller
     policy = base.make_scripted_policy()
     rng = np.random.default_rng(seed)
     obs, _ = env.reset(seed=seed)
     policy.reset()
-    p = Probe(env) if probe else None
-    busy = 0.0
+    busy = busy_wall = 0.0
+    steps = 0
     for _ in range(n):
         if mode == "mix":
-            a = policy(obs) if rng.random() > 0.2 else int(rng.integers(9))
+            a = policy(obs) if rng.random() > 0.2 else int(rng.integers(base.n_actions))
         else:
-            a = int(rng.integers(9))
-        first = len(p.records) if p else 0
-        t = clock()
+            a = int(rng.integers(base.n_actions))
+        t, w = clock(), time.perf_counter()
         obs, _, term, trunc, _ = env.step(a)
         busy += clock() - t
-        if p:
-            p.per_skill.setdefault(SKILL_NAMES[a], []).append(sum(r[3] for r in p.records[first:]))
+        busy_wall += time.perf_counter() - w
+        steps += ctl.physics_steps  # the controller counts each skill's physics steps from zero
+        if after is not None:
+            after(a, ctl.physics_steps)
         if term or trunc:
             obs, _ = env.reset()
             policy.reset()
+    return busy, busy_wall, steps
+
+
+def skills(
+    mode: str, n: int, seed: int, probe: bool = False, labels: str = "rules"
+) -> tuple[float, int, Probe | None]:
+    """(env.step seconds, skills, probe) of `n` Kitchen-v0 skills (`step_skills`'s `mode`) on an env
+    made with `labels`. With `probe`, `probe.per_skill` maps each skill's name to the physics steps
+    of each of its calls."""
+    env = gym.make(KITCHEN, labels=labels)
+    p = Probe(env) if probe else None
+
+    def tally(action: int, physics_steps: int) -> None:
+        assert p is not None
+        p.per_skill.setdefault(SKILL_NAMES[action], []).append(physics_steps)
+
+    busy, _, _ = step_skills(env, mode, n, seed, tally if p else None)
     env.close()
     return busy, n, p
 

@@ -59,9 +59,8 @@ from elden_kitchen.skills.ik import IKParams
 from elden_kitchen.skills.params import SkillParams
 
 sys.path.insert(0, str(Path(__file__).parent))
-from env import KITCHEN, Probe
+from env import KITCHEN, Probe, step_skills
 
-clock = time.thread_time
 wall = time.perf_counter
 TARGET = 150.0  # issue 13 item 1: skill steps/s in one process
 
@@ -100,30 +99,6 @@ def make_env(fields: dict[str, float], detection: float | None) -> gym.Env:
         assert base._labeller is None, "make_env swaps the skills of a rule-labelled env only"
         base.skills = KitchenSkills(base.sim, KitchenSkillParams(skills=SkillParams(ik=ik, **fields)))
     return env
-
-
-def mix(env: gym.Env, n: int, seed: int) -> tuple[float, float, int]:
-    """(env.step CPU seconds, its wall seconds, physics steps) of `n` skills of the scripted + 20 %
-    random mix."""
-    base = env.unwrapped
-    ctl = base.skills.controller
-    policy = base.make_scripted_policy()
-    rng = np.random.default_rng(seed)
-    obs, _ = env.reset(seed=seed)
-    policy.reset()
-    busy = busy_wall = 0.0
-    steps = 0
-    for _ in range(n):
-        a = policy(obs) if rng.random() > 0.2 else int(rng.integers(base.n_actions))
-        t, w = clock(), wall()
-        obs, _, term, trunc, _ = env.step(a)
-        busy += clock() - t
-        busy_wall += wall() - w
-        steps += ctl.physics_steps  # the controller counts each skill's physics steps from zero
-        if term or trunc:
-            obs, _ = env.reset()
-            policy.reset()
-    return busy, busy_wall, steps
 
 
 class _Timed:
@@ -272,16 +247,16 @@ def scripted(env: gym.Env, episodes: int, seed: int) -> tuple[int, list[int]]:
 
 def run(skills: int, episodes: int, turns: int, seed: int) -> dict[str, Any]:
     env = gym.make(KITCHEN)  # untimed and unprobed, as benchmarks/env.py's figure
-    busy, busy_wall, steps = mix(env, skills, seed)
+    busy, busy_wall, steps = step_skills(env, "mix", skills, seed)
     env.close()
     env = gym.make(KITCHEN)
     probe = Probe(env)
-    _, _, probed_steps = mix(env, skills, seed)
+    _, _, probed_steps = step_skills(env, "mix", skills, seed)
     model = env.unwrapped.sim.model
     env.close()
     with _Timed() as timed:  # the same skills again, the env's own stages timed
         env = gym.make(KITCHEN)
-        _, _, timed_steps = mix(env, skills, seed)
+        _, _, timed_steps = step_skills(env, "mix", skills, seed)
         env.close()
     assert probed_steps == steps == timed_steps, "the probed and timed runs must repeat the first one"
     compared, off, worst = probe.check()
@@ -306,7 +281,7 @@ def run(skills: int, episodes: int, turns: int, seed: int) -> dict[str, Any]:
     arms = []
     for name, fields, detection in ARM:
         arm_env = make_env(fields, detection)
-        _, _, arm_steps = mix(arm_env, skills, seed)
+        _, _, arm_steps = step_skills(arm_env, "mix", skills, seed)
         solved, lengths = scripted(arm_env, episodes, seed)
         arm_env.close()
         per_skill = arm_steps / skills
